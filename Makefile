@@ -1,0 +1,38 @@
+# Every target builds .venv from environment/ first, so a fresh clone needs only Python 3.11.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+PROFILE ?= paper
+SECTION ?= all
+WORKERS ?= 2
+
+.PHONY: test reproduce bench lab lint clean-venv
+
+$(STAMP): environment/requirements.txt
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mtsearch needs Python 3.11 (set PYTHON=...)"; exit 1; }
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet -r environment/requirements.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
+	touch $(STAMP)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(PY) -m mtsearch.citation CITATION.cff
+
+test: lint
+	$(PY) -m pytest -q
+
+reproduce: $(STAMP)
+	$(PY) -m mtsearch reproduce --profile $(PROFILE) --section $(SECTION) --workers $(WORKERS)
+
+bench: $(STAMP)
+	$(PY) -m mtsearch.bench
+
+lab: $(STAMP)
+	$(VENV)/bin/jupyter lab notebooks/
+
+clean-venv:
+	rm -rf $(VENV)
