@@ -1,0 +1,468 @@
+"""python -m mtsearch {train, show, reproduce}.
+
+`train` gets one flag per EnvConfig field and per field of the chosen algorithm's config
+(kebab-case, typed), so every reading of SPEC is reachable from the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import re
+import sys
+import types
+import typing
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from mtsearch.config import START_MODES, TARGET_MODES, EnvConfig
+from mtsearch.runs import RunResult, RunSpec, RunStore, RunStoreError
+
+DEFAULT_ALGO = "reinforce-ap"
+CHOICES = {"start": START_MODES, "target_mode": TARGET_MODES}
+CORE_FLAGS = ("algo", "seeds", "runs_dir", "device", "workers", "scheduler")
+TABLE_METRICS = (
+    ("succ", "succ%", "{:.2f}"),
+    ("avg_tgt", "avg_tgt", "{:.2f}"),
+    ("avg_rew", "avg_rew", "{:.1f}"),
+    ("avg_time_discovery", "t_disc", "{:.1f}"),
+    ("avg_time_steps", "t_steps", "{:.1f}"),
+    ("avg_time_ms", "t_ms", "{:.2f}"),
+    ("rate_tgt", "rate%", "{:.2f}"),
+    ("J_star", "J*", "{:.2f}"),
+)
+SHOW_PROTOCOLS = ("paper", "final")
+
+
+class TrainError(RuntimeError):
+    """Some populations failed to train; the others are stored."""
+
+
+def get_algorithm(name: str) -> Any:
+    from mtsearch.algos.registry import get_algorithm as lookup
+
+    return lookup(name)
+
+
+def algorithm_names() -> tuple[str, ...]:
+    from mtsearch.algos.registry import ALGORITHMS
+
+    return tuple(ALGORITHMS)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_algo_in(argv), with_reproduce=argv[:1] == ["reproduce"])
+    args, extra = parser.parse_known_args(argv)
+    if args.command is None:
+        if extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        parser.print_help()
+        return 2
+    if extra:
+        args.command_parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args.run(args, args.command_parser)
+
+
+def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argparse.ArgumentParser:
+    """The parser; `algo` picks whose config fields `train` offers as flags, and the
+    reproduction pipeline's own flags are imported only when `with_reproduce`."""
+    parser = argparse.ArgumentParser(
+        prog="mtsearch", description="Multi-agent massive-target search (Wang & Fang)."
+    )
+    sub = parser.add_subparsers(dest="command", metavar="{train,show,reproduce}")
+    names = algorithm_names()
+
+    train = sub.add_parser(
+        "train",
+        help="train runs (one per seed) into the run store",
+        usage="mtsearch train [--algo NAME] [--seeds SEEDS] [--ENV-FIELD VALUE ...] "
+        "[--ALGO-FIELD VALUE ...] (-h lists every flag)",
+    )
+    train.add_argument(
+        "--algo", default=DEFAULT_ALGO, choices=names, help=f"algorithm (default {DEFAULT_ALGO})"
+    )
+    train.add_argument(
+        "--seeds", default="0", help='seeds: "3", "0-4", "0,2,5" or a mix like "0-2,7"'
+    )
+    train.add_argument("--runs-dir", default="results/runs", help="run store folder")
+    train.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    train.add_argument(
+        "--workers", type=_positive_int, default=1, help="local processes (default 1)"
+    )
+    train.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="Dask scheduler to send the runs to (default $MTSEARCH_SCHEDULER, else local)",
+    )
+    env_group = train.add_argument_group("environment (EnvConfig; defaults: SPEC §1)")
+    _add_dataclass_flags(env_group, EnvConfig, "env", taken=CORE_FLAGS)
+    if algo in names:
+        cls = get_algorithm(algo).config_cls
+        taken = CORE_FLAGS + tuple(f.name for f in dataclasses.fields(EnvConfig))
+        _add_dataclass_flags(
+            train.add_argument_group(f"{algo} ({cls.__name__})"), cls, "algo", taken
+        )
+    train.set_defaults(run=_train, command_parser=train)
+
+    show = sub.add_parser("show", help="metrics table of a run file or of a folder of runs")
+    show.add_argument("path", metavar="RUN_OR_DIR", help="a run's .json/.npz, or a run folder")
+    show.set_defaults(run=_show, command_parser=show)
+
+    repro = sub.add_parser("reproduce", help="the paper's experiments (mtsearch.experiments)")
+    repro.set_defaults(command_parser=repro)
+    if with_reproduce:
+        try:
+            from mtsearch.experiments import reproduce as reproduce_module
+        except ImportError as err:
+            repro.set_defaults(run=_unavailable(err))
+        else:
+            reproduce_module.add_arguments(repro)
+            repro.set_defaults(run=lambda args, _p: reproduce_module.main(args) or 0)
+    return parser
+
+
+def _algo_in(argv: list[str]) -> str | None:
+    if not argv or argv[0] != "train":
+        return None
+    for k, a in enumerate(argv):
+        if a == "--algo" and k + 1 < len(argv):
+            return argv[k + 1]
+        if a.startswith("--algo="):
+            return a.split("=", 1)[1]
+    return DEFAULT_ALGO
+
+
+# ---- typed flags from dataclass fields ------------------------------------------------------
+
+
+def _add_dataclass_flags(group, cls: type, prefix: str, taken: Iterable[str]) -> None:
+    hints = typing.get_type_hints(cls)
+    taken = set(taken)
+    for f in dataclasses.fields(cls):
+        flag = f.name if f.name not in taken else f"{prefix}_{f.name}"
+        parse, metavar, choices = _parser_for(f.name, hints[f.name])
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        text = f"default {_show_value(default)}"
+        if choices is not None:
+            text = "one of " + ", ".join(str(c) for c in choices) + "; " + text
+        group.add_argument(
+            "--" + flag.replace("_", "-"),
+            dest=f"{prefix}:{f.name}",
+            type=parse,
+            metavar=metavar,
+            default=argparse.SUPPRESS,
+            help=text,
+        )
+
+
+def _parser_for(name: str, tp: Any) -> tuple[Callable[[str], Any], str, tuple | None]:
+    if name in CHOICES:
+        choices = CHOICES[name]
+        return _choice(choices), "{" + ",".join(str(c) for c in choices) + "}", choices
+    if tp is bool:
+        return _bool, "{true,false}", None
+    if tp is int:
+        return _typed(int, "an integer"), "INT", None
+    if tp is float:
+        return _typed(float, "a number"), "X", None
+    if tp is str:
+        return str, "TEXT", None
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        (inner,) = [a for a in args if a is not type(None)]
+        parse, metavar, choices = _parser_for(name, inner)
+        return _or_none(parse), f"{metavar}|none", choices
+    if origin is tuple:
+        item = args[0]
+        if typing.get_origin(item) is tuple:
+            return _points, "X:Y,X:Y,...", None
+        kind = _typed(item, "a number" if item is float else "an integer")
+        return _list_of(kind), "A,B,...", None
+    return str, "TEXT", None
+
+
+def _typed(kind: type, what: str) -> Callable[[str], Any]:
+    def parse(text: str) -> Any:
+        try:
+            return kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+
+    return parse
+
+
+def _bool(text: str) -> bool:
+    lowered = text.strip().lower()
+    if lowered in ("true", "1", "yes"):
+        return True
+    if lowered in ("false", "0", "no"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
+def _choice(choices: tuple) -> Callable[[str], Any]:
+    def parse(text: str) -> Any:
+        for c in choices:
+            if str(c) == text.strip():
+                return c
+        allowed = ", ".join(str(c) for c in choices)
+        raise argparse.ArgumentTypeError(f"expected one of {allowed}, got {text!r}")
+
+    return parse
+
+
+def _list_of(item: Callable[[str], Any]) -> Callable[[str], tuple]:
+    def parse(text: str) -> tuple:
+        parts = [p for p in text.split(",") if p.strip()]
+        if not parts:
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+        return tuple(item(p.strip()) for p in parts)
+
+    return parse
+
+
+def _points(text: str) -> tuple:
+    num = _typed(float, "a number")
+    points = []
+    for part in (p for p in text.split(",") if p.strip()):
+        xy = part.split(":")
+        if len(xy) != 2:
+            raise argparse.ArgumentTypeError(
+                f"expected X:Y pairs separated by commas, got {text!r}"
+            )
+        points.append((num(xy[0]), num(xy[1])))
+    return tuple(points)
+
+
+def _or_none(parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    def wrapped(text: str) -> Any:
+        return None if text.strip().lower() == "none" else parse(text)
+
+    return wrapped
+
+
+def _positive_int(text: str) -> int:
+    value = _typed(int, "an integer")(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _show_value(value: Any) -> str:
+    if isinstance(value, tuple):
+        return ",".join(":".join(map(str, v)) if isinstance(v, tuple) else str(v) for v in value)
+    return str(value)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'3' -> [3]; '0-4' -> [0..4]; '0,2,5' -> [0, 2, 5]; ranges and lists mix."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
+        if m is None:
+            raise ValueError(f"{text!r} is invalid: allowed N, A-B or a comma list of them")
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) is not None else lo
+        if hi < lo:
+            raise ValueError(f"{text!r} is invalid: range {part.strip()} runs backwards")
+        seeds.extend(range(lo, hi + 1))
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"{text!r} is invalid: a seed is listed twice")
+    return seeds
+
+
+def _config_error(parser: argparse.ArgumentParser, err: ValueError, prefix: str, taken) -> None:
+    """Turn 'Owner.field = value is invalid: ...' into argparse's 'argument --flag: ...'."""
+    m = re.match(r"^[\w.]+?\.(\w+)((?:\[\d+\])*) = (.*)$", str(err), re.S)
+    if m is None:
+        parser.error(str(err))
+    name = m.group(1)
+    flag = name if name not in taken else f"{prefix}_{name}"
+    parser.error(f"argument --{flag.replace('_', '-')}{m.group(2)}: {m.group(3)}")
+
+
+# ---- train ----------------------------------------------------------------------------------
+
+
+def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    given = vars(args)
+    env_kw = {k.split(":", 1)[1]: v for k, v in given.items() if k.startswith("env:")}
+    algo_kw = {k.split(":", 1)[1]: v for k, v in given.items() if k.startswith("algo:")}
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as err:
+        parser.error(f"argument --seeds: {err}")
+    try:
+        env = EnvConfig(**env_kw)
+    except ValueError as err:
+        _config_error(parser, err, "env", CORE_FLAGS)
+    algorithm = get_algorithm(args.algo)
+    env_fields = CORE_FLAGS + tuple(f.name for f in dataclasses.fields(EnvConfig))
+    try:
+        specs = [RunSpec(args.algo, env, algo_kw, s) for s in seeds]
+    except ValueError as err:
+        _config_error(parser, err, "algo", env_fields)
+
+    store = RunStore(args.runs_dir)
+    todo = []
+    try:
+        for spec in specs:
+            if store.has(spec):
+                print(f"skip {spec.name} (seed {spec.seed}): already in {args.runs_dir}")
+            else:
+                todo.append(spec)
+    except RunStoreError as err:
+        print(f"mtsearch train: error: {err}", file=sys.stderr)
+        return 1
+    if todo:
+        try:
+            _train_specs(algorithm, todo, store, args)
+        except (RunStoreError, TrainError) as err:
+            print(f"mtsearch train: error: {err}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            kept = sum(store.json_path(s).exists() for s in todo)
+            print(f"\ninterrupted: {kept} of {len(todo)} new runs are stored", file=sys.stderr)
+            return 130
+    results = [store.load(s) for s in specs]
+    print(format_table(results))
+    return 0
+
+
+def _populations(algorithm: Any, specs: Sequence[RunSpec]) -> list[list[RunSpec]]:
+    """Specs grouped by the algorithm's population key, in first-seen order."""
+    groups: dict[Any, list[RunSpec]] = {}
+    for spec in specs:
+        groups.setdefault(algorithm.population_key(spec), []).append(spec)
+    return list(groups.values())
+
+
+def _episodes(spec: RunSpec) -> int:
+    return int(spec.algo_config.get("episodes", 0))
+
+
+class _Progress:
+    """tqdm bar over all episodes, callable as the trainers' progress(n_episodes)."""
+
+    def __init__(self, total: int) -> None:
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(total=total or None, unit="ep", smoothing=0.05, dynamic_ncols=True)
+
+    def __call__(self, n: int = 1) -> None:
+        self.bar.update(n)
+
+    update = __call__
+
+    def write(self, text: str) -> None:
+        self.bar.write(text)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _train_specs(algorithm: Any, todo: list[RunSpec], store: RunStore, args) -> None:
+    """In process: save each run as its trainer yields it. With workers or a scheduler: the
+    pipeline's executor (mtsearch.experiments.executor), which saves each finished task."""
+    from mtsearch.experiments.executor import ExecutorError, run_specs, scheduler_address
+
+    progress = _Progress(sum(_episodes(s) for s in todo))
+    try:
+        if args.workers == 1 and scheduler_address(args.scheduler) is None:
+            for population in _populations(algorithm, todo):
+                for result in algorithm.train(population, device=args.device, progress=progress):
+                    _save(store, result, progress)
+        else:
+            try:
+                run_specs(
+                    todo,
+                    store,
+                    workers=args.workers,
+                    scheduler=args.scheduler,
+                    device=args.device,
+                    progress=progress,
+                )
+            except ExecutorError as err:
+                raise TrainError(str(err)) from err
+    finally:
+        progress.close()
+
+
+def _save(store: RunStore, result: RunResult, progress: _Progress) -> None:
+    store.save(result)
+    succ = result.metrics.get("paper", {}).get("succ", math.nan)
+    progress.write(f"saved {result.spec.name} (seed {result.spec.seed}, paper succ {succ:.2f}%)")
+
+
+# ---- show -----------------------------------------------------------------------------------
+
+
+def _show(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    path = Path(args.path)
+    try:
+        if path.is_dir():
+            store = RunStore(path)
+            if not store.paths():
+                parser.error(f"argument RUN_OR_DIR: {path} holds no run files (*.json)")
+            results = list(store.iter_results())
+        elif path.exists() or path.with_suffix(".json").exists():
+            results = [RunStore(path.parent).load_path(path)]
+        else:
+            parser.error(f"argument RUN_OR_DIR: {path} does not exist")
+    except RunStoreError as err:
+        print(f"mtsearch show: error: {err}", file=sys.stderr)
+        return 1
+    print(format_table(results))
+    return 0
+
+
+def format_table(results: Sequence[RunResult]) -> str:
+    """Paper and final protocol metrics, one row per config (mean over its seeds)."""
+    groups: dict[str, list[RunResult]] = {}
+    for r in sorted(results, key=lambda r: r.spec.seed):
+        groups.setdefault(_config_id(r.spec), []).append(r)
+    labels = _labels([g[0].spec for g in groups.values()])
+    header = ["config", "seeds", "protocol"] + [h for _, h, _ in TABLE_METRICS]
+    rows = []
+    for label, runs in zip(labels, groups.values(), strict=True):
+        for protocol in SHOW_PROTOCOLS:
+            cells = [label, ",".join(str(r.spec.seed) for r in runs), protocol]
+            for key, _, fmt in TABLE_METRICS:
+                values = [r.metrics.get(protocol, {}).get(key, math.nan) for r in runs]
+                values = [v for v in values if v is not None and not math.isnan(v)]
+                cells.append(fmt.format(sum(values) / len(values)) if values else "-")
+            rows.append(cells)
+    widths = [max(len(str(row[k])) for row in [header, *rows]) for k in range(len(header))]
+    lines = [
+        "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in [header, *rows]
+    ]
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def _config_id(spec: RunSpec) -> str:
+    return spec.replace(seed=0).key
+
+
+def _labels(specs: Sequence[RunSpec]) -> list[str]:
+    """Algorithm plus N_R x N_T, start and every config value that differs between the rows."""
+    flat = [{**spec.env.to_dict(), **spec.algo_config} for spec in specs]
+    keys = sorted({k for f in flat for k in f} - {"n_agents", "n_targets", "start"})
+    varying = [k for k in keys if len({str(f.get(k)) for f in flat}) > 1]
+    labels = []
+    for spec, f in zip(specs, flat, strict=True):
+        parts = [spec.algo, f"{f['n_agents']}x{f['n_targets']}", f["start"]]
+        parts += [f"{k}={_show_value(f.get(k))}" for k in varying]
+        labels.append(" ".join(parts))
+    return labels
+
+
+def _unavailable(err: ImportError) -> Callable[[argparse.Namespace, Any], int]:
+    def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+        parser.error(f"the reproduction pipeline is not available ({err})")
+        return 2
+
+    return run

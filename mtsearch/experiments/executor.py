@@ -1,0 +1,230 @@
+"""Train runs as independent tasks: in process, on a local process pool, or on a Dask cluster.
+
+A task is one population (runs an algorithm may train in one batched computation, see
+`population_key`), split so every worker gets work. Workers only compute and return their
+RunResults; the driver alone writes the run store, so a killed job leaves only whole runs.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import queue as queue_mod
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any
+
+from mtsearch.algos.registry import get_algorithm
+from mtsearch.runs import RunResult, RunSpec, RunStore
+from mtsearch.validation import check_int, fail
+
+SCHEDULER_ENV = "MTSEARCH_SCHEDULER"
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
+# Each worker computes on one core; more threads per worker only fight over the same cores.
+THREAD_ENV = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+Trainer = Callable[..., Iterable[RunResult]]
+
+
+class ExecutorError(RuntimeError):
+    """Some tasks failed; the runs of the other tasks are stored."""
+
+
+def train_population(
+    specs: Sequence[RunSpec], device: str = "cpu", progress: Callable[[int], None] | None = None
+) -> Iterator[RunResult]:
+    """The registry's trainer for one population (all specs of one algorithm)."""
+    algo = get_algorithm(specs[0].algo)
+    yield from algo.train(list(specs), device=device, progress=progress)
+
+
+def population_of(spec: RunSpec) -> tuple:
+    return (spec.algo, get_algorithm(spec.algo).population_key(spec))
+
+
+def task_cost(task: Sequence[RunSpec]) -> float:
+    """Rough cost for scheduling, largest first: runs x episodes x steps x agents."""
+    s = task[0]
+    return len(task) * s.algo_config.get("episodes", 1) * s.env.max_steps * s.env.n_agents
+
+
+def plan_tasks(specs: Sequence[RunSpec], workers: int) -> list[list[RunSpec]]:
+    """Populations split into chunks of at most ceil(runs / workers), largest task first."""
+    check_int("executor", "workers", workers, 1, 4096)
+    groups: dict[tuple, list[RunSpec]] = {}
+    for s in specs:
+        groups.setdefault(population_of(s), []).append(s)
+    cap = max(1, math.ceil(len(specs) / workers))
+    tasks = []
+    for members in groups.values():
+        n_chunks = math.ceil(len(members) / cap)
+        size = math.ceil(len(members) / n_chunks)
+        tasks += [members[i : i + size] for i in range(0, len(members), size)]
+    return sorted(tasks, key=task_cost, reverse=True)
+
+
+def limit_threads() -> None:
+    """One compute thread in this process (numba, torch, BLAS)."""
+    for name in THREAD_ENV:
+        os.environ[name] = "1"
+    import numba
+    import torch
+
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
+
+
+def run_task(
+    specs: Sequence[RunSpec],
+    device: str = "cpu",
+    trainer: Trainer = train_population,
+    progress_queue: Any = None,
+    threads: bool = True,
+) -> list[RunResult]:
+    """Worker side: train one task and return its results (never touches the store)."""
+    if threads:
+        limit_threads()
+    progress = progress_queue.put if progress_queue is not None else None
+    return list(trainer(list(specs), device=device, progress=progress))
+
+
+def scheduler_address(scheduler: str | None) -> str | None:
+    """--scheduler, else $MTSEARCH_SCHEDULER, else None (local); checked."""
+    if scheduler:
+        check_scheduler("scheduler", scheduler)
+        return scheduler
+    env = os.environ.get(SCHEDULER_ENV) or None
+    if env:
+        check_scheduler(SCHEDULER_ENV, env)
+    return env
+
+
+def check_scheduler(field: str, address: str) -> None:
+    scheme, sep, rest = address.partition("://")
+    if not sep or scheme not in SCHEDULER_SCHEMES or not rest:
+        others = ", ".join(SCHEDULER_SCHEMES[1:])
+        fail("executor", field, address, f"a Dask address tcp://HOST:PORT (or {others}://...)")
+
+
+def run_specs(
+    specs: Iterable[RunSpec],
+    store: RunStore,
+    workers: int = 1,
+    scheduler: str | None = None,
+    device: str = "cpu",
+    progress: Callable[[int], None] | None = None,
+    trainer: Trainer = train_population,
+) -> list[RunSpec]:
+    """Train every spec the store lacks and save each result; returns the specs trained.
+
+    progress(n) receives run-episodes as workers report them (in-process and pool) or a task's
+    whole budget when it finishes (Dask).
+    """
+    check_int("executor", "workers", workers, 1, 4096)
+    todo, seen = [], set()
+    for s in specs:
+        if s.key not in seen and not store.has(s):
+            seen.add(s.key)
+            todo.append(s)
+    if not todo:
+        return []
+    address = scheduler_address(scheduler)
+    if address is not None:
+        failures = _run_dask(todo, store, address, device, progress, trainer)
+    elif workers == 1:
+        failures = _run_inline(todo, store, device, progress, trainer)
+    else:
+        failures = _run_pool(todo, store, workers, device, progress, trainer)
+    if failures:
+        lines = [f"{', '.join(s.name for s in task)}: {err!r}" for task, err in failures]
+        raise ExecutorError(f"{len(failures)} task(s) failed:\n" + "\n".join(lines))
+    return todo
+
+
+def _save(store: RunStore, task: Sequence[RunSpec], results: Sequence[RunResult]) -> None:
+    expected = {s.key for s in task}
+    got = {r.spec.key for r in results}
+    if got != expected:
+        raise ExecutorError(
+            f"a task returned runs {sorted(got)} for specs {sorted(expected)}: the trainer "
+            "must yield exactly one result per spec"
+        )
+    for r in results:
+        store.save(r)
+
+
+def _episodes(task: Sequence[RunSpec]) -> int:
+    return sum(int(s.algo_config.get("episodes", 1)) for s in task)
+
+
+def _run_inline(todo, store, device, progress, trainer):
+    failures = []
+    for task in plan_tasks(todo, 1):
+        try:
+            results = list(trainer(task, device=device, progress=progress))
+        except Exception as err:  # noqa: BLE001 - the other tasks still run; reported at the end
+            failures.append((task, err))
+            continue
+        _save(store, task, results)
+    return failures
+
+
+def _run_pool(todo, store, workers, device, progress, trainer):
+    tasks = plan_tasks(todo, workers)
+    ctx = multiprocessing.get_context("spawn")
+    failures = []
+    with ctx.Manager() as manager:
+        q = manager.Queue() if progress is not None else None
+        pool = ProcessPoolExecutor(
+            max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=limit_threads
+        )
+        try:
+            futures: dict[Future, list[RunSpec]] = {
+                pool.submit(run_task, t, device, trainer, q): t for t in tasks
+            }
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+                _drain(q, progress)
+                for f in done:
+                    err = f.exception()
+                    if err is not None:
+                        failures.append((futures[f], err))
+                    else:
+                        _save(store, futures[f], f.result())
+            _drain(q, progress)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+    return failures
+
+
+def _drain(q, progress) -> None:
+    if q is None:
+        return
+    while True:
+        try:
+            progress(q.get_nowait())
+        except queue_mod.Empty:
+            return
+
+
+def _run_dask(todo, store, address, device, progress, trainer):
+    from distributed import Client, as_completed
+
+    failures = []
+    with Client(address) as client:
+        workers = max(1, sum(client.nthreads().values()))
+        tasks = plan_tasks(todo, workers)
+        futures = {
+            client.submit(run_task, t, device, trainer, None, True, pure=False): t for t in tasks
+        }
+        for f in as_completed(futures):
+            task = futures[f]
+            if f.status == "error":
+                failures.append((task, f.exception()))
+                continue
+            _save(store, task, f.result())
+            if progress is not None:
+                progress(_episodes(task))
+    return failures

@@ -1,0 +1,269 @@
+"""The paper's figures from our runs: curves with a band over seeds, histograms, trajectories.
+
+Every function writes PNGs (or a GIF) and returns their paths; `section_figures` makes all the
+figures of one section under <results_dir>/<section>/figures/.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib import animation  # noqa: E402
+
+if TYPE_CHECKING:
+    from mtsearch.experiments.section import CellResult, SectionResult
+
+AGENT_COLORS = ("tab:green", "tab:red", "tab:purple", "tab:blue", "tab:brown")
+CURVE_KEYS = (("targets_found", "average targets"), ("reward", "average reward"))
+TIME_KEY = ("length", "episode length (steps)")
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average (the first points average what exists so far)."""
+    values = np.asarray(values, dtype=np.float64)
+    if window <= 1:
+        return values
+    c = np.cumsum(np.insert(values, 0, 0.0))
+    idx = np.arange(1, values.size + 1)
+    lo = np.maximum(idx - window, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def seed_band(
+    curves: Sequence[np.ndarray], window: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over seeds of the smoothed curves, and the min / max over seeds."""
+    n = min(len(c) for c in curves)
+    stack = np.stack([smooth(np.asarray(c)[:n], window) for c in curves])
+    return stack.mean(axis=0), stack.min(axis=0), stack.max(axis=0)
+
+
+def _window(n: int) -> int:
+    return max(1, n // 50)
+
+
+def plot_curves(
+    groups: Sequence[tuple[str, CellResult]],
+    path: Path,
+    title: str,
+    keys: Sequence[tuple[str, str]] = CURVE_KEYS,
+) -> Path:
+    """One panel per curve key, one line per labelled cell, band = min..max over seeds."""
+    fig, axes = plt.subplots(1, len(keys), figsize=(5.2 * len(keys), 3.8), squeeze=False)
+    for ax, (key, ylabel) in zip(axes[0], keys, strict=True):
+        for label, cr in groups:
+            curves = [np.asarray(r.curves[key]) for r in cr.runs if key in r.curves]
+            if not curves:
+                continue
+            mean, lo, hi = seed_band(curves, _window(len(curves[0])))
+            x = np.arange(1, mean.size + 1)
+            (line,) = ax.plot(x, mean, label=label, lw=1.2)
+            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+        ax.set_xlabel("episode")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_histograms(
+    cells: Sequence[CellResult], path: Path, title: str, metrics: Sequence[str]
+) -> Path:
+    """Fig. 10: bars per N_T, one bar per N_R, error bars = 95 % CI over seeds (paper protocol)."""
+    n_agents = sorted({c.cell.where["n_agents"] for c in cells})
+    n_targets = sorted({c.cell.where["n_targets"] for c in cells})
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.6 * len(metrics), 3.8), squeeze=False)
+    width = 0.8 / len(n_agents)
+    for ax, metric in zip(axes[0], metrics, strict=True):
+        for i, n_r in enumerate(n_agents):
+            means, errs = [], [[], []]
+            for n_t in n_targets:
+                hit = [
+                    c
+                    for c in cells
+                    if c.cell.where["n_agents"] == n_r and c.cell.where["n_targets"] == n_t
+                ]
+                st = hit[0].stats["paper"][metric] if hit else {}
+                m = _f(st.get("mean"))
+                means.append(m)
+                errs[0].append(max(0.0, m - _f(st.get("lo_seeds"), m)))
+                errs[1].append(max(0.0, _f(st.get("hi_seeds"), m) - m))
+            x = np.arange(len(n_targets)) + (i - (len(n_agents) - 1) / 2) * width
+            ax.bar(x, means, width, yerr=errs, capsize=2, label=f"N_R = {n_r}")
+        ax.set_xticks(np.arange(len(n_targets)), [str(t) for t in n_targets])
+        ax.set_xlabel("N_T")
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _f(v, default: float = np.nan) -> float:
+    return default if v is None else float(v)
+
+
+def _draw_state(ax, traj: dict, step: int, width: float, height: float) -> None:
+    pos = np.asarray(traj["positions"])
+    step = min(step, len(pos) - 1)
+    targets = np.asarray(traj["targets"])
+    found_step = np.asarray(traj["found_step"])
+    found = (found_step >= 0) & (found_step <= step)
+    ax.scatter(*targets[~found].T, marker="^", c="black", s=28)
+    ax.scatter(*targets[found].T, marker="^", c="orange", s=28)
+    for i in range(pos.shape[1]):
+        color = AGENT_COLORS[i % len(AGENT_COLORS)]
+        ax.plot(pos[: step + 1, i, 0], pos[: step + 1, i, 1], color=color, lw=1)
+        ax.scatter(pos[step, i, 0], pos[step, i, 1], color=color, s=30, zorder=3)
+    reward = np.asarray(traj["reward"])
+    total = float(reward[:step].sum()) if step else 0.0
+    ax.set_title(f"step {step} ({total:.1f})", fontsize=9)
+    ax.set_xlim(0, width)
+    ax.set_ylim(0, height)
+    ax.set_aspect("equal")
+    ax.tick_params(labelsize=7)
+
+
+def plot_snapshots(
+    traj: dict, steps: Sequence[int], path: Path, title: str, width=100.0, height=100.0
+) -> Path:
+    """Figs 13, 14, 16: the trajectory up to each listed step, and the whole episode last.
+
+    The bracketed value is the reward accumulated up to that step (the paper's is unspecified).
+    """
+    last = len(np.asarray(traj["positions"])) - 1
+    # Steps past a shorter episode's end would repeat its last frame.
+    panels = [s for s in steps if s < last] + [last]
+    fig, axes = plt.subplots(
+        2, (len(panels) + 1) // 2, figsize=(3.0 * ((len(panels) + 1) // 2), 6.2)
+    )
+    flat = axes.ravel()
+    for ax, step in zip(flat, panels, strict=False):
+        _draw_state(ax, traj, step, width, height)
+    for ax in flat[len(panels) :]:
+        ax.axis("off")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def episode_gif(traj: dict, path: Path, width=100.0, height=100.0, frames: int = 60) -> Path:
+    """An animated GIF of one recorded episode (pillow writer)."""
+    last = len(np.asarray(traj["positions"])) - 1
+    steps = np.unique(np.linspace(0, last, min(frames, last + 1)).astype(int))
+    fig, ax = plt.subplots(figsize=(4, 4))
+
+    def draw(step):
+        ax.clear()
+        _draw_state(ax, traj, int(step), width, height)
+
+    anim = animation.FuncAnimation(fig, draw, frames=steps)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(path, writer=animation.PillowWriter(fps=8))
+    plt.close(fig)
+    return path
+
+
+def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path:
+    """Fig. 16: each algorithm's best run, its whole greedy episode above its training curve."""
+    fig, axes = plt.subplots(2, len(cells), figsize=(3.0 * len(cells), 6.0), squeeze=False)
+    for j, c in enumerate(cells):
+        best = c.best_run()
+        env = best.spec.env
+        traj = best.trajectory
+        _draw_state(axes[0][j], traj, len(np.asarray(traj["positions"])) - 1, env.width, env.height)
+        axes[0][j].set_title(f"{c.cell.where['algo']} (seed {best.spec.seed})", fontsize=9)
+        curve = np.asarray(best.curves.get("targets_found", []), dtype=np.float64)
+        if curve.size:
+            axes[1][j].plot(np.arange(1, curve.size + 1), smooth(curve, _window(curve.size)), lw=1)
+        axes[1][j].set_xlabel("episode", fontsize=8)
+        axes[1][j].set_ylabel("targets found", fontsize=8)
+        axes[1][j].tick_params(labelsize=7)
+    fig.suptitle("fig16: best run per algorithm")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _label(where: dict, keys: Sequence[str]) -> str:
+    names = {"omega2": "ω₂", "n_agents": "N_R", "n_targets": "N_T", "algo": ""}
+    return ", ".join(f"{names[k]} = {where[k]}" if names[k] else str(where[k]) for k in keys)
+
+
+def section_figures(res: SectionResult) -> dict[str, Path]:
+    """All figures of one section, keyed by the paper's figure id (plus 'gif')."""
+    out_dir = res.out_dir / "figures"
+    cells = res.cells
+    sec = res.section
+    keys3 = (*CURVE_KEYS, TIME_KEY)
+    figs: dict[str, Path] = {}
+    if sec == "5.2.1":
+        for fid, start in (("fig8", "centralized"), ("fig9", "distributed")):
+            groups = [
+                (_label(c.cell.where, ["omega2"]), c)
+                for c in cells
+                if c.cell.where["start"] == start
+            ]
+            figs[fid] = plot_curves(groups, out_dir / f"{fid}.png", f"{fid}: ω₂, {start} mode")
+    elif sec == "5.2.2":
+        figs["fig10"] = plot_histograms(
+            cells,
+            out_dir / "fig10.png",
+            "fig10: paper protocol by N_R and N_T",
+            ("succ", "avg_tgt", "avg_time_steps", "J_star"),
+        )
+        for n_t in sorted({c.cell.where["n_targets"] for c in cells}):
+            groups = [
+                (_label(c.cell.where, ["n_agents"]), c)
+                for c in cells
+                if c.cell.where["n_targets"] == n_t
+            ]
+            figs[f"fig11_nt{n_t}"] = plot_curves(
+                groups, out_dir / f"fig11_nt{n_t}.png", f"fig11: N_T = {n_t}", keys3
+            )
+    elif sec == "5.2.3":
+        for n_r in sorted({c.cell.where["n_agents"] for c in cells}):
+            groups = [
+                (_label(c.cell.where, ["n_targets"]), c)
+                for c in cells
+                if c.cell.where["n_agents"] == n_r
+            ]
+            figs[f"fig12_nr{n_r}"] = plot_curves(
+                groups, out_dir / f"fig12_nr{n_r}.png", f"fig12: N_R = {n_r}", keys3
+            )
+    elif sec == "5.3":
+        for fid, start in (("fig13", "centralized"), ("fig14", "distributed")):
+            (cr,) = [c for c in cells if c.cell.where["start"] == start]
+            best = cr.best_run()
+            title = f"{fid}: {start}, ω₂ = {cr.cell.where['omega2']}, seed {best.spec.seed}"
+            env = best.spec.env
+            steps = res.paper.figures[fid]["snapshots"]  # the paper's iteration numbers
+            figs[fid] = plot_snapshots(
+                best.trajectory, steps, out_dir / f"{fid}.png", title, env.width, env.height
+            )
+            figs[f"{fid}_gif"] = episode_gif(
+                best.trajectory, out_dir / f"{fid}.gif", env.width, env.height
+            )
+    elif sec == "5.4":
+        groups = [(c.cell.where["algo"], c) for c in cells]
+        figs["fig15"] = plot_curves(
+            groups, out_dir / "fig15.png", "fig15: algorithms, 3 x 15 distributed", keys3
+        )
+        figs["fig16"] = plot_algorithm_trajectories(cells, out_dir / "fig16.png")
+    return figs

@@ -1,0 +1,206 @@
+"""REPORT.md: per table and figure, ours against the paper, and a verdict per claim."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from mtsearch.experiments.bands import (
+    CANNOT_JUDGE,
+    DEVIATION_FIELDS,
+    NOT_REPRODUCED,
+    REPRODUCED,
+    load_deviations,
+)
+from mtsearch.experiments.grids import SECTIONS, get_profile
+from mtsearch.experiments.tables import section_markdown, verdict_counts
+from mtsearch.paper import Paper, load_paper
+
+TITLES = {
+    "5.2.1": "§5.2.1 ω₂ (Tables 2–3, Figs 8–9)",
+    "5.2.2": "§5.2.2 number of agents (Figs 10–11)",
+    "5.2.3": "§5.2.3 number of targets (Table 4, Fig 12)",
+    "5.3": "§5.3 trajectories (Figs 13–14)",
+    "5.4": "§5.4 other algorithms (Table 5, Figs 15–16)",
+}
+RANK_METRICS = ("succ", "rate_tgt", "avg_tgt")
+
+
+def load_sections(results_dir: Path, profile: str) -> dict[str, dict[str, Any]]:
+    out = {}
+    for sec in SECTIONS:
+        path = results_dir / sec / "metrics.json"
+        if path.exists():
+            data = json.loads(path.read_text())
+            if data.get("profile") == profile:
+                out[sec] = data
+    return out
+
+
+def sweep_ranking(cells: Sequence[Mapping[str, Any]], metric: str) -> list[tuple[str, float]]:
+    """Algorithms of §5.4 sorted by our paper-protocol mean of `metric`, best first."""
+    pairs = []
+    for c in cells:
+        m = c["paper"].get(metric, {}).get("mean")
+        if m is not None and math.isfinite(m):
+            pairs.append((c["where"]["algo"], float(m)))
+    return sorted(pairs, key=lambda p: -p[1])
+
+
+def _heuristics(cells: Sequence[Mapping[str, Any]]) -> str:
+    lines = []
+    for metric in RANK_METRICS:
+        ranked = sweep_ranking(cells, metric)
+        if not ranked:
+            continue
+        order = " > ".join(f"{a} {v:.2f}" for a, v in ranked)
+        names = [a for a, _ in ranked]
+        where = [
+            f"{h} is #{names.index(h) + 1} of {len(names)}"
+            for h in ("sweep", "random")
+            if h in names
+        ]
+        lines.append(f"- {metric} (paper protocol, ours): {order}; " + "; ".join(where))
+    return "\n".join(lines)
+
+
+def _count_row(name: str, c: Mapping[str, int], status: str) -> str:
+    n = (c[REPRODUCED], c[NOT_REPRODUCED], c[CANNOT_JUDGE])
+    return f"| {name} | {n[0]} | {n[1]} | {n[2]} | {status} |"
+
+
+def build_report(
+    results_dir: str | Path,
+    profile: str,
+    paper: Paper | None = None,
+    timings: Mapping[str, Any] | None = None,
+    deviations_path: str | Path | None = None,
+) -> str:
+    results_dir = Path(results_dir)
+    paper = paper or load_paper()
+    prof = get_profile(profile)
+    sections = load_sections(results_dir, profile)
+    deviations = load_deviations(deviations_path or results_dir / "deviations.json")
+    lines = ["# Reproduction report: Wang & Fang, §5", ""]
+    lines.append(
+        f"Profile **{profile}**: M_e = {prof.episodes} episodes, T_max = {prof.max_steps}, "
+        f"seeds per section {prof.seeds}."
+    )
+    if profile != "paper":
+        lines.append(
+            "\n> **Not the paper's budget.** This is a smoke run of the pipeline; its numbers "
+            "say nothing about whether the paper reproduces."
+        )
+    lines += [
+        "",
+        f"Ours = paper protocol (SPEC §3: {prof.checkpoints or 51} checkpoints per run, ε = 0), "
+        "mean and 95 % "
+        "bootstrap CI over seeds; the final protocol (greedy episodes of the trained policy) "
+        "beside. Verdicts follow SPEC §6: succ, avg_tgt and rate_tgt reproduce when the paper's "
+        "value lies in our CI widened to at least ±10 points (±10 % of N_T for avg_tgt); "
+        "reward and time columns are shown without a band. An ordering claim reproduces when "
+        "our means agree on every compared pair, is not reproduced when the 95 % CI of a "
+        "difference lies at or below zero, and cannot be judged when our seeds cannot separate "
+        "the cells. The paper's avg_time unit is unknown: ours is the mean episode length in "
+        "steps.",
+        "",
+    ]
+    all_checks = [c for d in sections.values() for c in d["checks"]]
+    counts = verdict_counts(all_checks)
+    lines += ["## Summary", ""]
+    lines.append("| section | reproduced | not reproduced | cannot be judged | status |")
+    lines.append("|---|---|---|---|---|")
+    for sec in SECTIONS:
+        if sec in sections:
+            c = verdict_counts(sections[sec]["checks"])
+            lines.append(_count_row(sec, c, "run"))
+        else:
+            lines.append(f"| {sec} | – | – | – | not run under this profile: cannot be judged |")
+    lines.append(_count_row("all", counts, ""))
+    lines.append("")
+    for sec in SECTIONS:
+        lines += [f"## {TITLES[sec]}", ""]
+        if sec not in sections:
+            lines += [
+                "Not run under this profile: every claim of this section cannot be judged yet.",
+                "",
+            ]
+            continue
+        data = sections[sec]
+        checks = []
+        for c in data["checks"]:
+            c = dict(c)
+            if c["id"] in deviations:
+                c["detail"] = f"{c['detail']} — recorded deviation: {deviations[c['id']]['reason']}"
+            checks.append(c)
+        lines.append(section_markdown(sec, data["cells"], checks, paper))
+        if sec == "5.4":
+            lines += [
+                "**How the heuristic references compare**",
+                "",
+                _heuristics(data["cells"]),
+                "",
+            ]
+        figs = data.get("figures", {})
+        if figs:
+            lines.append(
+                "Figures: " + ", ".join(f"[{k}]({sec}/{v})" for k, v in sorted(figs.items()))
+            )
+            lines.append("")
+            for k, v in sorted(figs.items()):
+                if v.endswith(".png"):
+                    title = paper.figures.get(k.split("_")[0], {}).get("title", "")
+                    lines += [
+                        f"*{k}* (paper: {title})" if title else f"*{k}*",
+                        "",
+                        f"![{k}]({sec}/{v})",
+                        "",
+                    ]
+            lines.append("")
+    lines += ["## Recorded deviations", ""]
+    if deviations:
+        lines.append("| claim | paper | ours | CI | reason | evidence |")
+        lines.append("|---|---|---|---|---|---|")
+        for d in deviations.values():
+            lines.append("| " + " | ".join(str(d[k]) for k in DEVIATION_FIELDS) + " |")
+    else:
+        lines.append("None recorded (results/deviations.json is empty).")
+    lines.append("")
+    if timings:
+        lines += ["## Wall time on this machine", "", "| section | seconds |", "|---|---|"]
+        for sec, t in timings.items():
+            total = t.get("total_s", t) if isinstance(t, Mapping) else t
+            lines.append(f"| {sec} | {float(total):.1f} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_report(results_dir: str | Path, profile: str, **kwargs: Any) -> Path:
+    results_dir = Path(results_dir)
+    text = build_report(results_dir, profile, **kwargs)
+    path = results_dir / "REPORT.md"
+    results_dir.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
+
+
+def summary_rows(
+    results_dir: str | Path, profile: str, paper: Paper | None = None
+) -> list[list[str]]:
+    """Terminal summary: one row per banded table value, ours vs paper and the verdict."""
+    paper = paper or load_paper()
+    rows = []
+    for sec, data in load_sections(Path(results_dir), profile).items():
+        for c in data["checks"]:
+            ours = c["ours"]
+            if c["kind"] == "value":
+                ours_s = f"{ours:.2f}" if isinstance(ours, int | float) else "—"
+                rows.append([sec, c["id"], f"{c['paper']:g}", ours_s, c["verdict"]])
+            else:
+                rows.append([sec, c["id"], "claim", "", c["verdict"]])
+    return rows

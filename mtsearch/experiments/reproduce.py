@@ -1,0 +1,210 @@
+"""python -m mtsearch reproduce: train what the profile needs, run the notebooks, write the report.
+
+Killing it loses only the populations in flight: stored runs are skipped on the next start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+from mtsearch.experiments.executor import check_scheduler, run_specs, scheduler_address
+from mtsearch.experiments.grids import (
+    NOTEBOOKS,
+    PROFILES,
+    SECTIONS,
+    get_profile,
+    profile_specs,
+    section_cells,
+    sections_of,
+    unique_specs,
+)
+from mtsearch.experiments.report import summary_rows, write_report
+from mtsearch.experiments.section import default_results_dir
+from mtsearch.paper import REPO_ROOT
+from mtsearch.runs import RunStore
+
+NOTEBOOK_DIR = REPO_ROOT / "notebooks"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed an integer >= 1")
+    return value
+
+
+def _device(text: str) -> str:
+    import torch
+
+    try:
+        dev = torch.device(text)
+    except RuntimeError:
+        dev = None
+    if dev is None or dev.type not in ("cpu", "cuda"):
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed cpu, cuda or cuda:N")
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: no CUDA device here; use cpu")
+    return text
+
+
+def _scheduler(text: str) -> str:
+    try:
+        check_scheduler("--scheduler", text)
+    except ValueError as err:
+        allowed = str(err).split("is invalid: ", 1)[-1]
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: {allowed}") from err
+    return text
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--profile", choices=PROFILES, default="paper", help="budget (default paper)"
+    )
+    parser.add_argument(
+        "--section", choices=(*SECTIONS, "all"), default="all", help="one paper section or all"
+    )
+    parser.add_argument(
+        "--workers", type=_positive_int, default=os.cpu_count() or 1, help="local processes"
+    )
+    parser.add_argument(
+        "--scheduler",
+        type=_scheduler,
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="Dask scheduler to send the runs to (default $MTSEARCH_SCHEDULER, else local)",
+    )
+    parser.add_argument(
+        "--results-dir",
+        default=None,
+        help="output folder (default results/ for paper, results/quick/ for quick)",
+    )
+    parser.add_argument(
+        "--device", type=_device, default="cpu", help="torch device of the trainers (cpu, cuda:N)"
+    )
+    parser.add_argument(
+        "--seeds", type=_positive_int, default=None, help="seeds per cell (default: the profile's)"
+    )
+
+
+def execute_notebook(section: str, results_dir: Path, parameters: dict[str, Any]) -> Path:
+    """Run the section's notebook with papermill into <results_dir>/notebooks/."""
+    import papermill
+
+    name = NOTEBOOKS[section]
+    out = results_dir / "notebooks" / name
+    out.parent.mkdir(parents=True, exist_ok=True)
+    papermill.execute_notebook(
+        str(NOTEBOOK_DIR / name),
+        str(out),
+        parameters=parameters,
+        kernel_name="python3",
+        cwd=str(NOTEBOOK_DIR),
+        progress_bar=False,
+    )
+    _scrub_paths(out)
+    return out
+
+
+def repo_relative(path: Path, start: Path = REPO_ROOT) -> str:
+    """`path` relative to `start` when it lies in this checkout, so no machine path is kept."""
+    path = Path(path).resolve()
+    if path.is_relative_to(REPO_ROOT):
+        return os.path.relpath(path, start)
+    return str(path)
+
+
+def _scrub_paths(notebook: Path) -> None:
+    """papermill records absolute input/output paths; keep them repo-relative."""
+    import nbformat
+
+    nb = nbformat.read(notebook, as_version=4)
+    meta = nb.metadata.get("papermill", {})
+    for key in ("input_path", "output_path"):
+        if meta.get(key):
+            meta[key] = repo_relative(Path(meta[key]))
+    nbformat.write(nb, notebook)
+
+
+def _write_json(path: Path, data: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    tmp.replace(path)
+
+
+def main(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    profile = get_profile(args.profile)
+    sections = sections_of(args.section)
+    results_dir = Path(args.results_dir or default_results_dir(args.profile)).resolve()
+    store = RunStore(results_dir / "runs")
+    address = scheduler_address(args.scheduler)
+    missing = [s for s in profile_specs(profile, sections, args.seeds) if not store.has(s)]
+    total = sum(int(s.algo_config.get("episodes", 1)) for s in missing)
+    timings_path = results_dir / "timings.json"
+    timings = json.loads(timings_path.read_text()) if timings_path.exists() else {}
+    print(
+        f"profile {profile.name}: {len(missing)} runs to train into {store.root} "
+        f"({'dask ' + address if address else f'{args.workers} local worker(s)'})"
+    )
+    bar = tqdm(total=total, unit="ep", desc="training", dynamic_ncols=True, smoothing=0.05)
+    try:
+        for sec in sections:
+            specs = unique_specs(
+                s for c in section_cells(sec, profile, args.seeds) for s in c.specs
+            )
+            bar.set_postfix_str(f"§{sec} training")
+            t0 = time.perf_counter()
+            trained = run_specs(
+                specs, store, args.workers, args.scheduler, args.device, progress=bar.update
+            )
+            t1 = time.perf_counter()
+            bar.set_postfix_str(f"§{sec} notebook")
+            execute_notebook(
+                sec,
+                results_dir,
+                {
+                    "profile": profile.name,
+                    "results_dir": repo_relative(results_dir, NOTEBOOK_DIR),
+                    "seeds": args.seeds,
+                    "workers": args.workers,
+                },
+            )
+            t2 = time.perf_counter()
+            timings[sec] = {
+                "train_s": t1 - t0,
+                "notebook_s": t2 - t1,
+                "total_s": t2 - t0,
+                "runs": len(specs),
+                "runs_trained": len(trained),
+                "episodes": profile.episodes,
+                "max_steps": profile.max_steps,
+                "workers": args.workers,
+                "scheduler": address,
+                "machine": f"{platform.machine()} {os.cpu_count()} cpus, {platform.platform()}",
+            }
+            _write_json(timings_path, timings)
+    finally:
+        bar.close()
+    report = write_report(results_dir, profile.name, timings=timings)
+    _print_summary(results_dir, profile.name)
+    print(f"report: {report}")
+    return 0
+
+
+def _print_summary(results_dir: Path, profile: str) -> None:
+    rows = summary_rows(results_dir, profile)
+    header = ["section", "check", "paper", "ours", "verdict"]
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    for r in [header, *rows]:
+        print("  ".join(str(v).ljust(w) for v, w in zip(r, widths, strict=True)))

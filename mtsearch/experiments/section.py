@@ -1,0 +1,235 @@
+"""One paper section end to end: train what the store lacks, summarize, check, write outputs.
+
+Writes <results_dir>/<section>/metrics.json (cells with every protocol's statistics, and the
+verdict of every table value and claim of the section) and <results_dir>/<section>/figures/.
+The notebooks call `run_section` and display what it returns.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mtsearch.experiments import bands
+from mtsearch.experiments.executor import run_specs
+from mtsearch.experiments.grids import Cell, get_profile, section_cells
+from mtsearch.metrics import summarize_runs
+from mtsearch.paper import BANDED, REPO_ROOT, Claim, Paper, load_paper, selector_matches
+from mtsearch.runs import RunResult, RunStore
+from mtsearch.version import code_version
+
+PROTOCOL_NAMES = ("paper", "final", "train")
+
+
+def default_results_dir(profile: str) -> Path:
+    """results/ for the paper profile; results/quick/ so quick outputs never overwrite it."""
+    get_profile(profile)
+    return REPO_ROOT / "results" if profile == "paper" else REPO_ROOT / "results" / "quick"
+
+
+@dataclass
+class CellResult:
+    cell: Cell
+    runs: list[RunResult]
+    stats: dict[str, dict[str, dict[str, Any]]]  # protocol -> metric -> summarize_runs entry
+
+    def best_run(self) -> RunResult:
+        """The run with the best final protocol: succ, then avg_tgt, then avg_rew."""
+
+        def score(r: RunResult) -> tuple:
+            m = r.metrics.get("final", {})
+            return tuple(_num(m.get(k)) for k in ("succ", "avg_tgt", "avg_rew"))
+
+        return max(self.runs, key=score)
+
+
+@dataclass
+class SectionResult:
+    section: str
+    profile: str
+    results_dir: Path
+    cells: list[CellResult]
+    paper: Paper
+    checks: list[bands.Check]
+    figures: dict[str, Path] = field(default_factory=dict)
+    train_s: float = 0.0
+
+    def cell(self, selector: dict[str, Any]) -> CellResult:
+        hits = [c for c in self.cells if selector_matches(selector, c.cell.where)]
+        if len(hits) != 1:
+            raise KeyError(f"{len(hits)} cells of {self.section} match {selector}")
+        return hits[0]
+
+    def lookup(self, protocol: str = "paper") -> bands.Lookup:
+        return bands.make_lookup({self.section: cell_records(self.cells)}, protocol)
+
+    @property
+    def out_dir(self) -> Path:
+        return self.results_dir / self.section
+
+    def markdown(self) -> str:
+        """The section's tables and claims, as REPORT.md shows them."""
+        from mtsearch.experiments.tables import section_markdown
+
+        checks = [check_record(c) for c in self.checks]
+        return section_markdown(self.section, cell_records(self.cells), checks, self.paper)
+
+
+def _num(v: Any) -> float:
+    return -math.inf if v is None or not math.isfinite(float(v)) else float(v)
+
+
+def summarize_cell(runs: Sequence[RunResult]) -> dict[str, dict[str, Any]]:
+    return {p: summarize_runs(list(runs), p) for p in PROTOCOL_NAMES}
+
+
+def cell_records(cells: Sequence[CellResult]) -> list[dict[str, Any]]:
+    return [
+        {
+            "id": c.cell.id,
+            "where": c.cell.where,
+            "seeds": list(c.cell.seeds),
+            "runs": [s.name for s in c.cell.specs],
+            "reference": c.cell.reference,
+            **c.stats,
+        }
+        for c in cells
+    ]
+
+
+def trajectory_check(claim: Claim, cells: Sequence[CellResult]) -> bands.Check:
+    """Figs 13-14: the best run's recorded greedy episode finds all targets (steps beside)."""
+    sel = {"start": claim.extra["start"], "omega2": claim.extra["omega2"]}
+    hits = [c for c in cells if selector_matches(sel, c.cell.where)]
+    if len(hits) != 1:
+        return bands.Check(
+            claim.id,
+            claim.kind,
+            bands.CANNOT_JUDGE,
+            claim.text,
+            None,
+            None,
+            "no runs",
+            claim.section,
+        )
+    traj = hits[0].best_run().trajectory
+    found = np.asarray(traj["found_step"])
+    steps = int(len(traj["reward"]))
+    n_found = int((found >= 0).sum())
+    all_found = n_found == found.size
+    verdict = bands.REPRODUCED if all_found else bands.NOT_REPRODUCED
+    detail = (
+        f"best run's greedy episode: {n_found}/{found.size} targets in {steps} steps "
+        f"(paper: all in {claim.extra['steps']} steps; steps are shown, not banded)"
+    )
+    return bands.Check(
+        claim.id,
+        claim.kind,
+        verdict,
+        claim.extra["steps"],
+        [n_found, steps],
+        None,
+        detail,
+        claim.section,
+    )
+
+
+def section_checks(section: str, cells: Sequence[CellResult], paper: Paper) -> list[bands.Check]:
+    lookup = bands.make_lookup({section: cell_records(cells)}, "paper")
+    out = []
+    for table in paper.tables_of(section):
+        for row in table.rows:
+            for metric in table.columns:
+                if metric in BANDED:
+                    stat = lookup(section, row.where, metric)
+                    out.append(bands.check_value(row, metric, stat, section))
+    for claim in paper.claims_of(section):
+        if claim.kind == "trajectory":
+            out.append(trajectory_check(claim, cells))
+        else:
+            out.append(bands.check_claim(claim, lookup))
+    return out
+
+
+def run_section(
+    section: str,
+    profile: str = "quick",
+    results_dir: str | Path | None = None,
+    seeds: int | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    device: str = "cpu",
+    progress: Callable[[int], None] | None = None,
+    figures: bool = True,
+) -> SectionResult:
+    """Train the section's missing runs, then write its metrics.json and figures."""
+    prof = get_profile(profile)
+    results_dir = Path(results_dir) if results_dir is not None else default_results_dir(profile)
+    store = RunStore(results_dir / "runs")
+    cells = section_cells(section, prof, seeds)
+    start = time.perf_counter()
+    run_specs([s for c in cells for s in c.specs], store, workers, scheduler, device, progress)
+    train_s = time.perf_counter() - start
+    paper = load_paper()
+    results = []
+    for c in cells:
+        runs = [store.load(s) for s in c.specs]
+        results.append(CellResult(c, runs, summarize_cell(runs)))
+    checks = section_checks(section, results, paper)
+    res = SectionResult(section, profile, results_dir, results, paper, checks, train_s=train_s)
+    res.out_dir.mkdir(parents=True, exist_ok=True)
+    if figures:
+        from mtsearch.experiments.plots import section_figures
+
+        res.figures = section_figures(res)
+    write_metrics(res)
+    return res
+
+
+def write_metrics(res: SectionResult) -> Path:
+    prof = get_profile(res.profile)
+    body = {
+        "section": res.section,
+        "profile": res.profile,
+        "budget": {"episodes": prof.episodes, "max_steps": prof.max_steps},
+        "code_version": code_version(),
+        "cells": cell_records(res.cells),
+        "checks": [check_record(c) for c in res.checks],
+        "figures": {k: str(p.relative_to(res.out_dir)) for k, p in res.figures.items()},
+    }
+    path = res.out_dir / "metrics.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(_jsonable(body), indent=1, sort_keys=True) + "\n")
+    tmp.replace(path)
+    return path
+
+
+def check_record(c: bands.Check) -> dict[str, Any]:
+    return {
+        "id": c.id,
+        "kind": c.kind,
+        "verdict": c.verdict,
+        "paper": c.paper,
+        "ours": c.ours,
+        "ci": c.ci,
+        "detail": c.detail,
+    }
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple | np.ndarray):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v

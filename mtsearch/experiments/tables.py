@@ -1,0 +1,151 @@
+"""Markdown tables: ours (± 95 % CI) | paper | verdict, paper protocol with the final beside.
+
+All functions take the records of a section's metrics.json (cells and checks), so the
+notebooks and REPORT.md print the same tables.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from mtsearch.experiments.bands import (
+    CANNOT_JUDGE,
+    NOT_REPRODUCED,
+    REPRODUCED,
+    our_metric,
+    value_check_id,
+)
+from mtsearch.paper import BANDED, Paper, PaperTable, selector_matches
+
+MARK = {
+    REPRODUCED: "✅ reproduced",
+    NOT_REPRODUCED: "❌ not reproduced",
+    CANNOT_JUDGE: "❔ cannot be judged",
+}
+DIGITS = {"succ": 1, "rate_tgt": 1, "avg_tgt": 2, "avg_rew": 1, "J_star": 2}
+CELL_METRICS = ("succ", "avg_tgt", "rate_tgt", "avg_rew", "J_star", "avg_time_steps")
+Record = Mapping[str, Any]
+
+
+def fmt_stat(stat: Record | None, digits: int = 2) -> str:
+    """'mean [lo, hi]' with the CI over seeds; '—' when there is no value."""
+    if stat is None or stat.get("mean") is None or not math.isfinite(stat["mean"]):
+        return "—"
+    lo, hi = stat.get("lo_seeds"), stat.get("hi_seeds")
+    mean = f"{stat['mean']:.{digits}f}"
+    if lo is None or hi is None:
+        return mean
+    return f"{mean} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def _row(cells: Sequence[Record], selector: Record) -> Record | None:
+    hits = [c for c in cells if selector_matches(selector, c["where"])]
+    return hits[0] if len(hits) == 1 else None
+
+
+def _md(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def table_markdown(table: PaperTable, cells: Sequence[Record], checks: Sequence[Record]) -> str:
+    """One line per (paper row, column): ours (paper protocol), paper, verdict, ours (final)."""
+    verdicts = {c["id"]: c for c in checks}
+    rows = []
+    for prow in table.rows:
+        cell = _row(cells, prow.where)
+        for metric in table.columns:
+            ours = our_metric(metric)
+            d = DIGITS.get(metric, 2)
+            paper_stat = cell["paper"].get(ours) if cell else None
+            final_stat = cell["final"].get(ours) if cell else None
+            if metric in BANDED:
+                check = verdicts.get(value_check_id(prow, metric))
+                verdict = MARK[check["verdict"]] if check else "—"
+            else:
+                verdict = "no band (SPEC §6)"
+            name = metric if ours == metric else f"{metric} ({ours})"
+            rows.append(
+                [
+                    prow.label,
+                    name,
+                    fmt_stat(paper_stat, d),
+                    f"{prow.values[metric]:g}",
+                    verdict,
+                    fmt_stat(final_stat, d),
+                ]
+            )
+    header = [
+        "row",
+        "metric",
+        "ours: paper protocol [95 % CI]",
+        "paper",
+        "verdict",
+        "ours: final protocol",
+    ]
+    return _md(header, rows)
+
+
+def cells_markdown(
+    cells: Sequence[Record],
+    keys: Sequence[str],
+    protocol: str = "paper",
+    metrics: Sequence[str] = CELL_METRICS,
+) -> str:
+    """Our cells without a paper table (e.g. §5.2.2, the heuristic references)."""
+    rows = []
+    for c in cells:
+        label = [str(c["where"].get(k, "")) for k in keys]
+        rows.append(label + [fmt_stat(c[protocol].get(m), DIGITS.get(m, 2)) for m in metrics])
+    return _md([*keys, *(f"{m} ({protocol})" for m in metrics)], rows)
+
+
+def claims_markdown(checks: Sequence[Record], paper: Paper, kinds_excluded=("value",)) -> str:
+    rows = []
+    for c in checks:
+        if c["kind"] in kinds_excluded:
+            continue
+        claim = paper.claim(c["id"])
+        rows.append([c["id"], claim.text, claim.source, MARK[c["verdict"]], c["detail"]])
+    return _md(["claim", "paper says", "where", "verdict", "ours"], rows)
+
+
+def verdict_counts(checks: Sequence[Record]) -> dict[str, int]:
+    out = {REPRODUCED: 0, NOT_REPRODUCED: 0, CANNOT_JUDGE: 0}
+    for c in checks:
+        out[c["verdict"]] += 1
+    return out
+
+
+def section_markdown(
+    section: str, cells: Sequence[Record], checks: Sequence[Record], paper: Paper
+) -> str:
+    """Every table of the section, the cells without a table, references, and the claims."""
+    parts = []
+    tables = paper.tables_of(section)
+    for t in tables:
+        number = t.id.removeprefix("table")
+        parts.append(f"**Table {number}: {t.title}** (paper: {t.n_runs} runs per row)\n")
+        parts.append(table_markdown(t, cells, checks))
+    tabled = [c for c in cells if any(_row([c], r.where) for t in tables for r in t.rows)]
+    untabled = [c for c in cells if c not in tabled and not c.get("reference")]
+    if untabled:
+        keys = [
+            k
+            for k in ("algo", "start", "n_agents", "n_targets", "omega2")
+            if len({str(c["where"].get(k)) for c in untabled}) > 1
+        ]
+        parts.append("**Our cells (no paper table; the paper shows them as figures only)**\n")
+        parts.append(cells_markdown(untabled, keys or ["algo"]))
+    refs = [c for c in cells if c.get("reference")]
+    if refs:
+        parts.append("**Heuristic references (no paper row) beside every algorithm, ours**\n")
+        parts.append(cells_markdown(cells, ["algo"]))
+    claim_rows = [c for c in checks if c["kind"] != "value"]
+    if claim_rows:
+        parts.append("**Claims**\n")
+        parts.append(claims_markdown(checks, paper))
+    return "\n\n".join(parts) + "\n"

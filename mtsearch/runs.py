@@ -1,0 +1,406 @@
+"""A run = (algorithm, env config, algorithm config, seed), and the store of finished runs.
+
+A stored run is two files in the store folder: `<name>.npz` (arrays: curves, checkpoint
+episodes, final episodes, one trajectory, final weights) and `<name>.json` (spec, code
+version, metrics, timings, sha256 of the npz). The npz is written first and the json last, so
+a json marks a complete run; both are written atomically (temp file + fsync + os.replace).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import math
+import os
+import tempfile
+import types
+import typing
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mtsearch.config import EnvConfig
+from mtsearch.validation import check_int
+from mtsearch.version import code_version
+
+RUN_FORMAT = 1
+SCHEMA = "mtsearch.run"
+KEY_HEX = 16
+# npz key prefix of each array group of a RunResult; weights keep their own dotted names.
+ARRAY_GROUPS = ("curves", "checkpoints", "final_episodes", "trajectory", "weights")
+
+
+class RunStoreError(ValueError):
+    """A store file that is corrupt, foreign or does not match its run."""
+
+
+def _algorithm_config_cls(algo: str) -> type:
+    # Imported here: the algorithms import this module for RunSpec / RunResult.
+    from mtsearch.algos.registry import get_algorithm
+
+    return get_algorithm(algo).config_cls
+
+
+@dataclass(frozen=True, eq=False)
+class RunSpec:
+    """One run. `algo_config` is normalised through the algorithm's config_cls (defaults filled,
+    validated), and integer values of float fields become floats, so equal runs hash equal."""
+
+    algo: str
+    env: EnvConfig
+    algo_config: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.algo, str) or not self.algo:
+            raise ValueError(f"RunSpec.algo = {self.algo!r} is invalid: allowed an algorithm name")
+        if not isinstance(self.env, EnvConfig):
+            raise ValueError(
+                f"RunSpec.env = {type(self.env).__name__} is invalid: allowed an EnvConfig"
+            )
+        if isinstance(self.seed, np.integer):
+            object.__setattr__(self, "seed", int(self.seed))
+        check_int("RunSpec", "seed", self.seed, 0, 2**63 - 1)
+        if not isinstance(self.algo_config, Mapping):
+            raise ValueError(
+                f"RunSpec.algo_config = {self.algo_config!r} is invalid: allowed a mapping"
+            )
+        env = EnvConfig.from_dict(_floats_of(EnvConfig, self.env.to_dict()))
+        cls = _algorithm_config_cls(self.algo)
+        algo_config = _floats_of(cls, cls.from_dict(dict(self.algo_config)).to_dict())
+        object.__setattr__(self, "env", env)
+        object.__setattr__(self, "algo_config", algo_config)
+
+    def canonical(self) -> str:
+        """The JSON text the key hashes: sorted keys, no whitespace, run format included."""
+        body = {"format": RUN_FORMAT, **self.to_dict()}
+        return json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+    @property
+    def key(self) -> str:
+        return hashlib.sha256(self.canonical().encode()).hexdigest()[:KEY_HEX]
+
+    @property
+    def name(self) -> str:
+        return f"{self.algo}-{self.key}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "algo": self.algo,
+            "env": self.env.to_dict(),
+            "algo_config": _jsonable(self.algo_config),
+            "seed": self.seed,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RunSpec:
+        if not isinstance(data, Mapping) or set(data) != {"algo", "env", "algo_config", "seed"}:
+            keys = sorted(data) if isinstance(data, Mapping) else type(data).__name__
+            raise ValueError(
+                f"RunSpec.from_dict: got {keys}; allowed exactly algo, env, algo_config, seed"
+            )
+        return cls(
+            algo=data["algo"],
+            env=EnvConfig.from_dict(dict(data["env"])),
+            algo_config=dict(data["algo_config"]),
+            seed=data["seed"],
+        )
+
+    def replace(self, **changes: Any) -> RunSpec:
+        return dataclasses.replace(self, **changes)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, RunSpec) and self.canonical() == other.canonical()
+
+    def __hash__(self) -> int:
+        return hash(self.canonical())
+
+
+@dataclass
+class RunResult:
+    """Everything a finished run keeps. metrics: protocol ("paper", "final", "train") ->
+    `metrics.summarize` output; the array groups map names to numpy arrays."""
+
+    spec: RunSpec
+    metrics: dict[str, dict[str, Any]] = field(default_factory=dict)
+    curves: dict[str, np.ndarray] = field(default_factory=dict)
+    checkpoints: dict[str, np.ndarray] = field(default_factory=dict)
+    final_episodes: dict[str, np.ndarray] = field(default_factory=dict)
+    trajectory: dict[str, np.ndarray] = field(default_factory=dict)
+    weights: dict[str, np.ndarray] = field(default_factory=dict)
+    wall_time_s: float = 0.0
+    episodes_per_s: float = 0.0
+    code_version: dict[str, Any] = field(default_factory=code_version)
+
+
+class RunStore:
+    """Folder of finished runs, one json + npz pair per run, named by `RunSpec.name`."""
+
+    def __init__(self, root: str | os.PathLike[str] = "results/runs") -> None:
+        self.root = Path(root)
+
+    def json_path(self, spec: RunSpec) -> Path:
+        return self.root / f"{spec.name}.json"
+
+    def npz_path(self, spec: RunSpec) -> Path:
+        return self.root / f"{spec.name}.npz"
+
+    def has(self, spec: RunSpec) -> bool:
+        """True when the run is stored and intact; raises RunStoreError when its file is not.
+
+        An npz without its json is a run killed while saving: not stored, `save` replaces it.
+        """
+        path = self.json_path(spec)
+        if not path.exists():
+            return False
+        self._read_header(path, expect=spec)
+        return True
+
+    def load(self, spec: RunSpec) -> RunResult:
+        path = self.json_path(spec)
+        if not path.exists():
+            raise RunStoreError(f"{path}: run {spec.name} is not stored")
+        return self._load(path, expect=spec)
+
+    def load_path(self, path: str | os.PathLike[str]) -> RunResult:
+        """Load a run by its json or npz file (or the path without suffix)."""
+        p = Path(path)
+        if p.suffix in (".json", ".npz"):
+            p = p.with_suffix("")
+        p = p.with_name(p.name + ".json")
+        if not p.exists():
+            raise RunStoreError(f"{p}: no such run file")
+        return self._load(p, expect=None)
+
+    def iter_results(
+        self, algo: str | None = None, where: Callable[[RunSpec], bool] | None = None
+    ) -> Iterator[RunResult]:
+        """Stored runs sorted by file name, optionally of one algorithm / matching `where`."""
+        for path in self.paths():
+            header = self._read_header(path, expect=None)
+            spec = header["_spec"]
+            if (algo is None or spec.algo == algo) and (where is None or where(spec)):
+                yield self._load(path, expect=spec, header=header)
+
+    def paths(self) -> list[Path]:
+        """The json files of the stored runs."""
+        if not self.root.is_dir():
+            return []
+        return sorted(p for p in self.root.glob("*.json") if not p.name.startswith("."))
+
+    def save(self, result: RunResult, overwrite: bool = False) -> Path:
+        """Store a run; returns its json path.
+
+        A run already stored is left alone when identical; anything else under its name (a
+        different result, a corrupt or foreign file) raises RunStoreError unless overwrite.
+        """
+        spec = result.spec
+        if not isinstance(spec, RunSpec):
+            raise ValueError(f"RunResult.spec = {spec!r} is invalid: allowed a RunSpec")
+        arrays = _flatten_arrays(result)
+        npz_bytes = _npz_bytes(arrays)
+        digest = hashlib.sha256(npz_bytes).hexdigest()
+        text = json.dumps(self._header(result, digest), indent=1, sort_keys=True) + "\n"
+        path = self.json_path(spec)
+        if path.exists() and not overwrite:
+            try:
+                self._read_header(path, expect=spec)
+                same = path.read_text() == text
+            except (OSError, RunStoreError) as err:
+                raise RunStoreError(
+                    f"{path}: a corrupt or foreign file is in the way of run {spec.name} "
+                    f"({err}); remove it or save with overwrite=True"
+                ) from err
+            if same:
+                return path
+            raise RunStoreError(
+                f"{path}: run {spec.name} is already stored with different contents; "
+                "save with overwrite=True to replace it"
+            )
+        self.root.mkdir(parents=True, exist_ok=True)
+        _atomic_write(self.npz_path(spec), npz_bytes)
+        _atomic_write(path, text.encode())
+        return path
+
+    def _header(self, result: RunResult, digest: str) -> dict[str, Any]:
+        spec = result.spec
+        return {
+            "schema": SCHEMA,
+            "format": RUN_FORMAT,
+            "name": spec.name,
+            "key": spec.key,
+            "spec": spec.to_dict(),
+            "code_version": _jsonable(result.code_version),
+            "metrics": _jsonable(result.metrics),
+            "wall_time_s": _jsonable(float(result.wall_time_s)),
+            "episodes_per_s": _jsonable(float(result.episodes_per_s)),
+            "npz": {"file": f"{spec.name}.npz", "sha256": digest},
+        }
+
+    def _read_header(self, path: Path, expect: RunSpec | None) -> dict[str, Any]:
+        try:
+            header = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise RunStoreError(f"{path}: not a readable JSON run file ({err})") from err
+        if not isinstance(header, dict) or header.get("schema") != SCHEMA:
+            got = header.get("schema") if isinstance(header, dict) else type(header).__name__
+            raise RunStoreError(f"{path}: foreign file (schema {got!r}, expected {SCHEMA!r})")
+        if header.get("format") != RUN_FORMAT:
+            raise RunStoreError(
+                f"{path}: run format {header.get('format')!r}; this code reads format {RUN_FORMAT}"
+            )
+        for k in ("name", "key", "spec", "metrics", "npz"):
+            if k not in header:
+                raise RunStoreError(f"{path}: run file lacks {k!r}")
+        try:
+            spec = RunSpec.from_dict(header["spec"])
+        except (ValueError, TypeError) as err:
+            raise RunStoreError(f"{path}: invalid run spec ({err})") from err
+        if path.stem != header["name"] or header["name"] != spec.name:
+            raise RunStoreError(
+                f"{path}: key mismatch: file name {path.stem!r}, recorded name "
+                f"{header['name']!r}, its spec hashes to {spec.name!r} (edited file, or the "
+                "algorithm's config defaults changed since it was written)"
+            )
+        if expect is not None and spec != expect:
+            raise RunStoreError(f"{path}: holds a different run than {expect.name}")
+        npz = path.with_suffix(".npz")
+        if not npz.exists():
+            raise RunStoreError(f"{path}: its array file {npz.name} is missing")
+        digest = hashlib.sha256(npz.read_bytes()).hexdigest()
+        if digest != header["npz"].get("sha256"):
+            raise RunStoreError(
+                f"{npz}: sha256 {digest[:12]}... does not match the {header['npz'].get('sha256')!r}"
+                f" recorded in {path.name} (truncated or replaced file)"
+            )
+        header["_spec"] = spec
+        return header
+
+    def _load(
+        self, path: Path, expect: RunSpec | None, header: dict[str, Any] | None = None
+    ) -> RunResult:
+        if header is None:
+            header = self._read_header(path, expect=expect)
+        npz = path.with_suffix(".npz")
+        try:
+            with np.load(npz, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError) as err:
+            raise RunStoreError(f"{npz}: unreadable array file ({err})") from err
+        groups: dict[str, dict[str, np.ndarray]] = {g: {} for g in ARRAY_GROUPS}
+        for k, v in arrays.items():
+            group, _, name = k.partition("/")
+            if group not in groups or not name:
+                raise RunStoreError(f"{npz}: unexpected array {k!r}")
+            groups[group][name] = v
+        return RunResult(
+            spec=header["_spec"],
+            metrics=_from_json(header["metrics"]),
+            wall_time_s=_from_json(header.get("wall_time_s")),
+            episodes_per_s=_from_json(header.get("episodes_per_s")),
+            code_version=header.get("code_version", {}),
+            **groups,
+        )
+
+
+def _flatten_arrays(result: RunResult) -> dict[str, np.ndarray]:
+    out = {}
+    for group in ARRAY_GROUPS:
+        for name, value in getattr(result, group).items():
+            arr = np.asarray(value)
+            if not isinstance(name, str) or not name:
+                raise ValueError(f"RunResult.{group}: key {name!r} is invalid: allowed a name")
+            if arr.dtype.kind not in "biufc":
+                raise ValueError(
+                    f"RunResult.{group}[{name!r}] has dtype {arr.dtype}: allowed numeric or bool"
+                )
+            out[f"{group}/{name}"] = arr
+    return out
+
+
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            # mkstemp creates 0600; a stored run gets the permissions of any file the user writes.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.fchmod(f.fileno(), 0o666 & ~umask)
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _jsonable(value: Any) -> Any:
+    """numpy scalars/arrays to Python; NaN/inf to None (strict JSON has no NaN)."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | np.ndarray):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _from_json(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _from_json(v) for k, v in value.items()}
+    if value is None:
+        return math.nan
+    return value
+
+
+def _floats_of(cls: type, data: dict[str, Any]) -> dict[str, Any]:
+    """`data` with ints in float-typed fields of dataclass `cls` made floats (1 and 1.0 agree)."""
+    hints = typing.get_type_hints(cls)
+    return {k: _as_float_type(hints.get(k, Any), v) for k, v in data.items()}
+
+
+def _as_float_type(tp: Any, value: Any) -> Any:
+    if tp is float:
+        return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None or any(a in (int, str, bool) for a in args):
+            return value
+        arms = [a for a in args if a is not type(None)]
+        return _as_float_type(arms[0], value) if len(arms) == 1 else value
+    if origin is tuple and isinstance(value, list | tuple):
+        if len(args) == 2 and args[1] is Ellipsis:
+            return [_as_float_type(args[0], v) for v in value]
+        if len(args) == len(value):
+            return [_as_float_type(a, v) for a, v in zip(args, value, strict=True)]
+    return value

@@ -1,0 +1,253 @@
+import json
+import re
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+from core_fakes import install
+
+import mtsearch.cli as cli
+from mtsearch.config import EnvConfig
+from mtsearch.runs import RunSpec, RunStore
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def fake(monkeypatch):
+    return install(monkeypatch)["fake"]
+
+
+def run_main(argv, capsys):
+    try:
+        code = cli.main(argv)
+    except SystemExit as stop:
+        code = stop.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def train(tmp_path, capsys, *flags):
+    argv = ["train", "--algo", "fake", "--runs-dir", str(tmp_path), *flags]
+    return run_main(argv, capsys)
+
+
+@pytest.mark.parametrize(
+    "text, seeds",
+    [("3", [3]), ("0-4", [0, 1, 2, 3, 4]), ("0,2,5", [0, 2, 5]), ("0-2, 7", [0, 1, 2, 7])],
+)
+def test_parse_seeds(text, seeds):
+    assert cli.parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize("text", ["", "a", "3-1", "1,1", "-1", "0-2,2", "1.5"])
+def test_parse_seeds_rejects(text):
+    with pytest.raises(ValueError, match="invalid"):
+        cli.parse_seeds(text)
+
+
+def test_train_stores_one_run_per_seed_and_prints_the_table(tmp_path, capsys, fake):
+    code, out, err = train(
+        tmp_path, capsys, "--seeds", "0-2", "--episodes", "5", "--n-targets", "4"
+    )
+    assert code == 0, err
+    assert len(list(tmp_path.glob("fake-*.json"))) == 3
+    assert fake.trained and len(fake.trained) == 1 and len(fake.trained[0]) == 3  # one population
+    assert "saved fake-" in out + err and "15/15" in err  # the bar counts all episodes
+    paper = next(ln for ln in out.splitlines() if ln.startswith("fake ") and " paper " in ln)
+    # fake seed s finds (s + e) % 5 targets in episode e: one success in five episodes per seed
+    assert paper.split()[:5] == ["fake", "3x4", "distributed", "0,1,2", "paper"]
+    assert paper.split()[5] == "20.00"
+    # avg_tgt: every seed's 5 episodes find 0..4 targets once each -> 2.00
+    assert paper.split()[6] == "2.00"
+
+
+def test_train_skips_stored_runs(tmp_path, capsys, fake):
+    train(tmp_path, capsys, "--seeds", "0,1", "--episodes", "3")
+    fake.trained.clear()
+    code, out, _ = train(tmp_path, capsys, "--seeds", "0-2", "--episodes", "3")
+    assert code == 0
+    assert out.count("skip fake-") == 2 and "already in" in out
+    spec = RunSpec("fake", EnvConfig(), {"episodes": 3}, 2)
+    assert fake.trained == [[spec.name]]
+
+
+def test_every_flag_is_typed_and_reaches_the_spec(tmp_path, capsys, fake):
+    flags = [
+        "--yaw-actions-deg", "0,10,-10",
+        "--deter", "true",
+        "--target-mode", "0",
+        "--fixed-targets", "none",
+        "--start", "centralized",
+        "--max-steps", "50",
+        "--omega2", "0.8",
+        "--layers", "8,4",
+        "--episodes", "2",
+    ]  # fmt: skip
+    code, _, err = train(tmp_path, capsys, *flags)
+    assert code == 0, err
+    (result,) = RunStore(tmp_path).iter_results()
+    env = result.spec.env
+    assert env.yaw_actions_deg == (0.0, 10.0, -10.0)
+    assert env.deter is True and env.target_mode == 0 and env.start == "centralized"
+    assert env.max_steps == 50 and env.fixed_targets is None
+    assert result.spec.algo_config == {
+        "episodes": 2,
+        "omega2": 0.8,
+        "selection": "preference",
+        "layers": [8, 4],
+    }
+
+
+def test_fixed_target_pairs(tmp_path, capsys, fake):
+    code, _, err = train(tmp_path, capsys, "--n-targets", "2", "--fixed-targets", "1:2,30:40")
+    assert code == 0, err
+    (result,) = RunStore(tmp_path).iter_results()
+    assert result.spec.env.fixed_targets == ((1.0, 2.0), (30.0, 40.0))
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--omega2", "1.5"], r"argument --omega2: 1.5 is invalid: allowed .*\[0.0, 1.0\]"),
+        (["--omega2", "x"], "argument --omega2: expected a number"),
+        (["--seeds", "1-x"], "argument --seeds: '1-x' is invalid"),
+        (["--n-agents", "0"], r"argument --n-agents: 0 is invalid: allowed .*\[1, 64\]"),
+        (["--target-mode", "3"], "argument --target-mode: expected one of 0, 1, 2, mix"),
+        (["--start", "corner"], "argument --start: expected one of distributed, centralized"),
+        (["--deter", "maybe"], "argument --deter: expected true or false"),
+        (["--yaw-actions-deg", "0,50,-20"], r"argument --yaw-actions-deg\[1\]: 50.0"),
+        (["--selection", "argmax"], "argument --selection: 'argmax' is invalid"),
+        (["--fixed-targets", "1:2"], "argument --fixed-targets"),
+        (["--workers", "0"], "argument --workers"),
+        (["--no-such-flag", "1"], "unrecognized arguments: --no-such-flag"),
+    ],
+)
+def test_bad_flags_exit_2_with_an_argparse_error(tmp_path, capsys, fake, flags, message):
+    code, _, err = train(tmp_path, capsys, *flags)
+    assert code == 2
+    assert "mtsearch train: error:" in err
+    assert re.search(message, err), err
+    assert "Traceback" not in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_unknown_algorithm_lists_the_allowed_ones(capsys, fake):
+    code, _, err = run_main(["train", "--algo", "nope"], capsys)
+    assert code == 2 and "argument --algo: invalid choice: 'nope'" in err and "'fake'" in err
+
+
+def test_corrupt_store_file_stops_train_and_is_not_overwritten(tmp_path, capsys, fake):
+    train(tmp_path, capsys, "--episodes", "2")
+    (path,) = tmp_path.glob("*.json")
+    path.write_text("{broken")
+    fake.trained.clear()
+    code, _, err = train(tmp_path, capsys, "--episodes", "2")
+    assert code == 1
+    assert path.name in err and "not a readable JSON" in err and "Traceback" not in err
+    assert path.read_text() == "{broken" and fake.trained == []
+
+
+def test_show_prints_a_folder_grouped_by_config_and_a_single_file(tmp_path, capsys, fake):
+    train(tmp_path, capsys, "--seeds", "0-1", "--episodes", "5", "--n-targets", "4")
+    train(
+        tmp_path, capsys, "--seeds", "0", "--episodes", "5", "--n-targets", "4", "--omega2", "0.8"
+    )
+    code, out, _ = run_main(["show", str(tmp_path)], capsys)
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].split()[:3] == ["config", "seeds", "protocol"] and "J*" in lines[0]
+    assert len(lines) == 1 + 2 * 2  # two configs x (paper, final)
+    assert any("omega2=0.8" in line and " 0 " in line for line in lines)
+    assert any("omega2=0.95" in line and "0,1" in line for line in lines)
+    path = next(tmp_path.glob("*.json"))
+    code, out, _ = run_main(["show", str(path.with_suffix(""))], capsys)
+    assert code == 0 and len(out.splitlines()) == 3
+
+
+def test_show_errors(tmp_path, capsys, fake):
+    code, _, err = run_main(["show", str(tmp_path / "missing")], capsys)
+    assert code == 2 and "does not exist" in err
+    code, _, err = run_main(["show", str(tmp_path)], capsys)
+    assert code == 2 and "holds no run files" in err
+    (tmp_path / "x.json").write_text(json.dumps({"schema": "other"}))
+    code, _, err = run_main(["show", str(tmp_path)], capsys)
+    assert code == 1 and "x.json" in err and "foreign" in err
+
+
+def test_runs_train_grouped_by_population_key(tmp_path, capsys, fake):
+    train(tmp_path, capsys, "--seeds", "0-1", "--episodes", "2")
+    train(tmp_path, capsys, "--seeds", "0-2", "--episodes", "2", "--n-targets", "3")
+    # population key = (n_agents, n_targets): one train call per command, stored runs left out
+    assert [len(p) for p in fake.trained] == [2, 3]
+
+
+def test_interrupt_keeps_finished_runs(tmp_path, capsys, fake, monkeypatch):
+    real = fake.train
+
+    def interrupted(specs, device="cpu", progress=None):
+        yield next(real(specs[:1], device, progress))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fake, "train", interrupted)
+    code, _, err = train(tmp_path, capsys, "--seeds", "0-2", "--episodes", "2")
+    assert code == 130 and "1 of 3 new runs are stored" in err
+    assert len(list(tmp_path.glob("*.json"))) == 1
+
+
+def test_reproduce_delegates_to_the_pipeline(monkeypatch, capsys):
+    calls = []
+    module = types.ModuleType("mtsearch.experiments.reproduce")
+    module.add_arguments = lambda p: p.add_argument("--profile", default="paper")
+    module.main = lambda args: calls.append(args.profile) or 0
+    import mtsearch.experiments
+
+    monkeypatch.setitem(sys.modules, "mtsearch.experiments.reproduce", module)
+    monkeypatch.setattr(mtsearch.experiments, "reproduce", module, raising=False)
+    code, _, _ = run_main(["reproduce", "--profile", "quick"], capsys)
+    assert code == 0 and calls == ["quick"]
+
+
+def test_no_command_prints_help(capsys):
+    code, out, _ = run_main([], capsys)
+    assert code == 2 and "train" in out and "show" in out
+
+
+def test_module_entry_point_reports_bad_flags_without_traceback(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "mtsearch", "train", "--omega2", "2", "--runs-dir", str(tmp_path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2
+    assert "argument --omega2: 2.0 is invalid" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.slow
+def test_real_training_end_to_end_then_skip(tmp_path):
+    argv = [sys.executable, "-m", "mtsearch", "train", "--algo", "reinforce-ap"]
+    argv += ["--episodes", "4", "--max-steps", "20", "--checkpoints", "2", "--final-episodes", "2"]
+    argv += ["--n-targets", "3", "--seeds", "0-1", "--runs-dir", str(tmp_path)]
+    first = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    results = list(RunStore(tmp_path).iter_results())
+    assert sorted(r.spec.seed for r in results) == [0, 1]
+    for r in results:
+        assert r.metrics["paper"]["n_episodes"] == 2 and r.metrics["final"]["n_episodes"] == 2
+        assert len(r.curves["reward"]) == 4 and r.weights
+    second = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0 and second.stdout.count("skip reinforce-ap-") == 2
+    assert "3x3 distributed  0,1    paper" in second.stdout
+    # two worker processes (the pipeline's executor) give the same runs, names and numbers
+    argv[argv.index("--runs-dir") + 1] = str(tmp_path / "pool")
+    pool = subprocess.run(argv + ["--workers", "2"], cwd=ROOT, capture_output=True, text=True)
+    assert pool.returncode == 0, pool.stderr
+    by_name = {r.spec.name: r for r in results}
+    for r in RunStore(tmp_path / "pool").iter_results():
+        for key in ("targets_found", "reward", "length"):
+            np.testing.assert_array_equal(r.curves[key], by_name[r.spec.name].curves[key])
+    assert len(by_name) == 2 and len(list((tmp_path / "pool").glob("*.json"))) == 2

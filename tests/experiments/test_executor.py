@@ -1,0 +1,100 @@
+"""Executor: in process, process pool and a Dask LocalCluster give the same stored runs."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from exp_fakes import failing_trainer, fake_trainer
+
+from mtsearch.config import EnvConfig
+from mtsearch.experiments.executor import ExecutorError, plan_tasks, run_specs
+from mtsearch.runs import RunSpec, RunStore
+
+
+def _specs(n_seeds=3):
+    out = []
+    for n_t in (3, 5):
+        env = EnvConfig(n_targets=n_t, max_steps=20)
+        for w in (0.9, 0.95):
+            out += [
+                RunSpec("reinforce-ap", env, {"episodes": 4, "checkpoints": 5, "omega2": w}, s)
+                for s in range(n_seeds)
+            ]
+    return out
+
+
+def _stored(store):
+    return {p.name: json.loads(p.read_text())["metrics"] for p in store.paths()}
+
+
+def test_plan_tasks_splits_populations_over_workers():
+    specs = _specs()
+    tasks = plan_tasks(specs, 2)
+    # two populations (N_T 3 and 5) of 6 runs; cap ceil(12 / 2) = 6 keeps them whole
+    assert sorted(len(t) for t in tasks) == [6, 6]
+    assert all(len({s.env.n_targets for s in t}) == 1 for t in tasks)
+    tasks4 = plan_tasks(specs, 4)
+    assert sorted(len(t) for t in tasks4) == [3, 3, 3, 3]
+    assert sorted(s.key for t in tasks4 for s in t) == sorted(s.key for s in specs)
+    with pytest.raises(ValueError, match="workers"):
+        plan_tasks(specs, 0)
+
+
+def test_inline_trains_missing_runs_once_and_reports_progress(tmp_path):
+    store = RunStore(tmp_path / "runs")
+    specs = _specs()
+    seen = []
+    trained = run_specs(specs + specs[:2], store, progress=seen.append, trainer=fake_trainer)
+    assert len(trained) == 12
+    assert sum(seen) == 12 * 4  # run-episodes
+    assert len(store.paths()) == 12
+    assert run_specs(specs, store, trainer=fake_trainer) == []
+
+
+def test_process_pool_matches_inline(tmp_path):
+    inline = RunStore(tmp_path / "a")
+    run_specs(_specs(), inline, trainer=fake_trainer)
+    pool = RunStore(tmp_path / "b")
+    seen = []
+    run_specs(_specs(), pool, workers=2, progress=seen.append, trainer=fake_trainer)
+    assert sum(seen) == 12 * 4
+    assert _stored(pool) == _stored(inline)
+
+
+def test_dask_local_cluster_matches_inline(tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    inline = RunStore(tmp_path / "a")
+    run_specs(_specs(2), inline, trainer=fake_trainer)
+    remote = RunStore(tmp_path / "b")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        monkeypatch.setenv("MTSEARCH_SCHEDULER", cluster.scheduler_address)
+        seen = []
+        run_specs(_specs(2), remote, progress=seen.append, trainer=fake_trainer)
+    assert sum(seen) == 8 * 4
+    assert _stored(remote) == _stored(inline)
+
+
+def test_failed_task_keeps_the_others_and_names_its_runs(tmp_path):
+    store = RunStore(tmp_path / "runs")
+    specs = [s for s in _specs(2) if s.env.n_targets == 3 or s.seed == 0]
+    with pytest.raises(ExecutorError, match="boom") as err:
+        run_specs(specs, store, trainer=failing_trainer)
+    failed = [s for s in specs if s.env.n_targets == 3]
+    assert all(s.name in str(err.value) for s in failed)
+    assert {p.stem for p in store.paths()} == {s.name for s in specs if s.env.n_targets == 5}
+
+
+def test_scheduler_addresses_are_checked(tmp_path, monkeypatch):
+    from mtsearch.experiments.executor import scheduler_address
+
+    assert scheduler_address("tcp://10.0.0.1:8786") == "tcp://10.0.0.1:8786"
+    monkeypatch.setenv("MTSEARCH_SCHEDULER", "10.0.0.1:8786")
+    with pytest.raises(ValueError, match="MTSEARCH_SCHEDULER = '10.0.0.1:8786' is invalid"):
+        scheduler_address(None)
+    monkeypatch.delenv("MTSEARCH_SCHEDULER")
+    assert scheduler_address(None) is None
+    with pytest.raises(ValueError, match="tcp://HOST:PORT"):
+        run_specs(_specs(1), RunStore(tmp_path), scheduler="http://x:1", trainer=fake_trainer)

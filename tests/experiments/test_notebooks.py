@@ -1,0 +1,56 @@
+"""Every §5 notebook executes under papermill with profile quick and writes its outputs."""
+
+from __future__ import annotations
+
+import json
+
+import nbformat
+import pytest
+
+from mtsearch.experiments.grids import NOTEBOOKS
+from mtsearch.experiments.reproduce import execute_notebook
+
+EXPECTED_FIGURES = {
+    "5.2.1": {"fig8", "fig9"},
+    "5.2.2": {"fig10", "fig11_nt1", "fig11_nt15"},
+    "5.2.3": {"fig12_nr3", "fig12_nr5"},
+    "5.3": {"fig13", "fig14", "fig13_gif", "fig14_gif"},
+    "5.4": {"fig15", "fig16"},
+}
+
+
+@pytest.fixture(scope="module")
+def results_dir(tmp_path_factory):
+    # One folder for all notebooks, as make reproduce uses: §5.3 reuses §5.2.1's runs.
+    return tmp_path_factory.mktemp("quick_results")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("section", list(NOTEBOOKS))
+def test_notebook_runs_under_papermill(section, results_dir):
+    params = {"profile": "quick", "results_dir": str(results_dir), "seeds": None, "workers": 1}
+    out = execute_notebook(section, results_dir, params)
+    nb = nbformat.read(out, as_version=4)
+    assert nb.metadata["papermill"]["parameters"]["profile"] == "quick"
+    errors = [
+        o
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
+        if o.output_type == "error"
+    ]
+    assert not errors
+    shown = "".join(
+        o.get("data", {}).get("text/markdown", "") for c in nb.cells for o in c.get("outputs", [])
+    )
+    data = json.loads((results_dir / section / "metrics.json").read_text())
+    assert data["profile"] == "quick" and data["budget"] == {"episodes": 20, "max_steps": 40}
+    assert set(data["figures"]) >= EXPECTED_FIGURES[section]
+    for rel in data["figures"].values():
+        assert (results_dir / section / rel).stat().st_size > 1000
+    assert all(len(c["seeds"]) == 2 for c in data["cells"])
+    # a value the paper prints in the section's table (Tables 2, 4, 5), shown beside ours
+    paper_value = {"5.2.1": "| 14.51 |", "5.2.3": "| 62.75 |", "5.4": "| 37.25 |"}
+    if section in paper_value:
+        assert paper_value[section] in shown
+    assert "**Claims**" in shown

@@ -1,0 +1,147 @@
+"""Section outputs, tables, figures and REPORT.md on fake runs (no training)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from exp_fakes import fake_result
+from PIL import Image
+
+from mtsearch.experiments.grids import QUICK, section_cells
+from mtsearch.experiments.report import build_report, write_report
+from mtsearch.experiments.section import run_section
+from mtsearch.runs import RunStore
+
+
+def _fill(results_dir, section, seeds=2):
+    store = RunStore(results_dir / "runs")
+    for cell in section_cells(section, QUICK, seeds):
+        for spec in cell.specs:
+            if not store.has(spec):
+                store.save(fake_result(spec))
+    return store
+
+
+@pytest.fixture(scope="module")
+def fake_results(tmp_path_factory):
+    root = tmp_path_factory.mktemp("results")
+    out = {}
+    for sec in ("5.2.1", "5.2.2", "5.3"):
+        _fill(root, sec)
+        out[sec] = run_section(sec, "quick", results_dir=root, workers=1)
+    return root, out
+
+
+def test_metrics_json_holds_pooled_paper_protocol(fake_results):
+    root, out = fake_results
+    data = json.loads((root / "5.2.1" / "metrics.json").read_text())
+    assert data["profile"] == "quick" and data["section"] == "5.2.1"
+    assert len(data["cells"]) == 10
+    cell = next(
+        c
+        for c in data["cells"]
+        if c["where"]["omega2"] == 0.9 and c["where"]["start"] == "centralized"
+    )
+    runs = [fake_result(s) for s in out["5.2.1"].cell(cell["where"]).cell.specs]
+    found = np.concatenate([r.checkpoints["targets_found"] for r in runs])
+    assert cell["paper"]["succ"]["mean"] == pytest.approx(100 * np.mean(found == 15))
+    assert cell["paper"]["avg_tgt"]["mean"] == pytest.approx(found.mean())
+    final = np.concatenate([r.final_episodes["targets_found"] for r in runs])
+    assert cell["final"]["avg_tgt"]["mean"] == pytest.approx(final.mean())
+    ids = {c["id"] for c in data["checks"]}
+    assert "5.2.1-best-distributed-succ" in ids
+    assert (
+        sum(1 for c in data["checks"] if c["kind"] == "value") == 2 * 5 * 2
+    )  # 2 tables x 5 rows x (succ, avg_tgt)
+
+
+def test_figures_are_written(fake_results):
+    root, out = fake_results
+    figs = {**out["5.2.1"].figures, **out["5.2.2"].figures, **out["5.3"].figures}
+    for fid in ("fig8", "fig9", "fig10", "fig11_nt15", "fig13", "fig14"):
+        with Image.open(figs[fid]) as im:
+            assert im.size[0] > 300
+    with Image.open(figs["fig13_gif"]) as gif:
+        assert gif.n_frames > 5
+
+
+def test_table_lines_show_ours_paper_and_verdict(fake_results):
+    root, out = fake_results
+    md = out["5.2.1"].markdown()
+    rec = json.loads((root / "5.2.1" / "metrics.json").read_text())
+    cell = next(
+        c
+        for c in rec["cells"]
+        if c["where"]["omega2"] == 0.8 and c["where"]["start"] == "centralized"
+    )
+    succ = cell["paper"]["succ"]
+    line = next(
+        ln for ln in md.splitlines() if ln.startswith("| omega2=0.8 | succ |") and "14.51" in ln
+    )
+    assert f"{succ['mean']:.1f} [{succ['lo_seeds']:.1f}, {succ['hi_seeds']:.1f}]" in line
+    verdict = "reproduced" if abs(succ["mean"] - 14.51) <= 10 else "not reproduced"
+    assert f"| {'✅' if verdict == 'reproduced' else '❌'} {verdict} |" in line
+    assert "| omega2=0.8 | avg_rew | " in md and "no band" in md
+    assert "avg_time (avg_time_steps)" in md
+    assert "**Claims**" in md
+
+
+def test_report_covers_every_section(fake_results, tmp_path):
+    root, out = fake_results
+    dev = tmp_path / "deviations.json"
+    rec = {
+        "claim": "5.2.1-best-distributed-succ",
+        "paper": 69.41,
+        "ours": 1.0,
+        "ci": [0, 2],
+        "reason": "fake reason",
+        "evidence": "fake evidence",
+    }
+    dev.write_text(json.dumps([rec]))
+    text = build_report(root, "quick", timings={"5.2.1": {"total_s": 12.5}}, deviations_path=dev)
+    assert "Not the paper's budget" in text
+    for title in ("§5.2.1", "§5.2.2", "§5.2.3", "§5.3", "§5.4"):
+        assert f"## {title}" in text
+    assert "Not run under this profile" in text  # 5.2.3 and 5.4
+    assert "| 5.2.3 | – | – | – | not run under this profile" in text
+    assert "recorded deviation: fake reason" in text
+    assert (
+        "| 5.2.1-best-distributed-succ | 69.41 | 1.0 | [0, 2] | fake reason | fake evidence |"
+        in text
+    )
+    assert "![fig8](5.2.1/figures/fig8.png)" in text
+    assert "| 5.2.1 | 12.5 |" in text
+    counts = [
+        c["verdict"]
+        for s in ("5.2.1", "5.2.2", "5.3")
+        for c in json.loads((root / s / "metrics.json").read_text())["checks"]
+    ]
+    line = next(ln for ln in text.splitlines() if ln.startswith("| all |"))
+    expected = [counts.count(v) for v in ("reproduced", "not reproduced", "cannot be judged")]
+    assert line == f"| all | {expected[0]} | {expected[1]} | {expected[2]} |  |"
+
+
+def test_paper_profile_report_has_no_quick_warning(fake_results, tmp_path):
+    path = write_report(tmp_path, "paper")
+    text = path.read_text()
+    assert "Not the paper's budget" not in text
+    assert text.count("Not run under this profile") == 5
+
+
+def test_rerun_trains_nothing_and_reads_the_store(fake_results):
+    root, out = fake_results
+    # every run is stored, so the default trainer (real training) is never called
+    res = run_section("5.3", "quick", results_dir=root, figures=False)
+    assert res.train_s < 5.0
+    runs = res.cell({"start": "centralized"}).runs
+    best = res.cell({"start": "centralized"}).best_run()
+    score = [
+        (
+            np.mean(r.final_episodes["targets_found"] == 15),
+            np.mean(r.final_episodes["targets_found"]),
+        )
+        for r in runs
+    ]
+    assert best.spec.seed == runs[int(np.argmax([s[0] * 1000 + s[1] for s in score]))].spec.seed

@@ -1,0 +1,77 @@
+"""python -m mtsearch reproduce: trains, runs the notebook, writes timings and report, resumes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mtsearch.paper import REPO_ROOT
+
+
+def _reproduce(results_dir, *extra):
+    cmd = [
+        sys.executable,
+        "-m",
+        "mtsearch",
+        "reproduce",
+        "--profile",
+        "quick",
+        "--section",
+        "5.3",
+        "--seeds",
+        "1",
+        "--workers",
+        "1",
+        "--results-dir",
+        str(results_dir),
+        *extra,
+    ]
+    return subprocess.run(cmd, cwd=REPO_ROOT, capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow
+def test_reproduce_one_section_then_resume(tmp_path):
+    first = _reproduce(tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    assert "2 runs to train" in first.stdout
+    timings = json.loads((tmp_path / "timings.json").read_text())
+    assert set(timings) == {"5.3"}
+    t = timings["5.3"]
+    assert t["runs"] == 2 and t["runs_trained"] == 2 and t["episodes"] == 20
+    assert t["total_s"] == pytest.approx(t["train_s"] + t["notebook_s"])
+    assert (tmp_path / "notebooks" / "05_3_trajectories.ipynb").exists()
+    assert (tmp_path / "5.3" / "figures" / "fig13.gif").exists()
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "Profile **quick**" in report and "## §5.3" in report
+    assert "5.3-centralized-finds-all" in first.stdout  # the terminal summary
+    stored = sorted(p.name for p in (tmp_path / "runs").iterdir())
+    second = _reproduce(tmp_path)
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert "0 runs to train" in second.stdout
+    assert json.loads((tmp_path / "timings.json").read_text())["5.3"]["runs_trained"] == 0
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == stored
+
+
+def test_bad_flags_are_argparse_errors(tmp_path):
+    for flags, needle in [
+        (["--section", "5.9"], "--section: invalid choice"),
+        (["--workers", "0"], "--workers: '0' is invalid"),
+        (["--device", "tpu"], "--device: 'tpu' is invalid"),
+        (["--scheduler", "localhost:8786"], "--scheduler: 'localhost:8786' is invalid"),
+    ]:
+        res = _reproduce(tmp_path, *flags)
+        assert res.returncode == 2 and needle in res.stderr, res.stderr
+
+
+def test_paths_written_into_notebooks_are_repo_relative(tmp_path):
+    from mtsearch.experiments.reproduce import NOTEBOOK_DIR, repo_relative
+
+    assert repo_relative(REPO_ROOT / "results" / "quick", NOTEBOOK_DIR) == "../results/quick"
+    assert (
+        repo_relative(NOTEBOOK_DIR / "05_3_trajectories.ipynb")
+        == "notebooks/05_3_trajectories.ipynb"
+    )
+    assert repo_relative(tmp_path) == str(tmp_path.resolve())  # outside the checkout: kept
