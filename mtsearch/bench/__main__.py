@@ -1,0 +1,53 @@
+"""python -m mtsearch.bench: run every benchmark module present, print one table, write JSON."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+from mtsearch.bench import BENCH_MODULES
+
+
+def _format(value) -> str:
+    if isinstance(value, float):
+        return f"{value:,.4g}" if abs(value) < 1e4 else f"{value:,.0f}"
+    return str(value)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m mtsearch.bench", description=__doc__)
+    parser.add_argument("--out", default="results/bench", help="folder for <name>.json")
+    parser.add_argument("--only", nargs="*", choices=BENCH_MODULES, help="run only these")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table: list[tuple[str, str, str, str]] = []
+    for name in args.only or BENCH_MODULES:
+        module_name = f"mtsearch.bench.{name}"
+        if importlib.util.find_spec(module_name) is None:
+            continue
+        result = importlib.import_module(module_name).run()
+        path = out / f"{name}.json"
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+        tmp.replace(path)
+        for label, value, unit in result.get("rows", []):
+            table.append((name, str(label), _format(value), str(unit)))
+        print(f"wrote {path}", file=sys.stderr)
+    header = ("bench", "metric", "value", "unit")
+    widths = [max(len(r[k]) for r in (header, *table)) for k in range(4)]
+    for row in (header, tuple("-" * w for w in widths), *table):
+        cells = [
+            c.rjust(w) if k == 2 else c.ljust(w)
+            for k, (c, w) in enumerate(zip(row, widths, strict=False))
+        ]
+        print("  ".join(cells).rstrip())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

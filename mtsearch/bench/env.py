@@ -1,0 +1,134 @@
+"""Environment throughput: numba kernels vs the Python reference, and JIT compile times.
+
+Throughput is timed in CPU time of the benchmark thread (time.thread_time), so other load on
+a shared machine does not count; on an idle machine it equals wall time. Single thread.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from mtsearch.config import EnvConfig
+from mtsearch.env.batched import BatchedSearchEnv
+from mtsearch.env.reference import ReferenceEnv
+
+BATCH_SIZES = (1, 64, 1024)
+GOAL_AGENT_STEPS = 8e6  # one thread, B = 1024, 3 agents x 15 targets
+GOAL_RATIO = 300.0
+
+_COMPILE_SNIPPET = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from mtsearch.config import EnvConfig
+from mtsearch.env import BatchedSearchEnv
+env = BatchedSearchEnv(EnvConfig(), 2, seed=0)
+env.reset()
+env.step(np.zeros((2, 3), np.int64))
+env.reset(np.array([True, False]))
+env.set_state(t=1)
+env.state()
+print(time.perf_counter() - t0)
+"""
+
+
+def _actions(n_batch: int, n_agents: int, steps: int) -> np.ndarray:
+    return np.random.default_rng(0).integers(0, 3, (steps, n_batch, n_agents))
+
+
+def kernel_rate(config: EnvConfig, n_batch: int, seconds: float) -> float:
+    """Agent-steps per CPU second of BatchedSearchEnv.step (random actions).
+
+    Finished envs are restarted after each step outside the timed part, so every timed
+    env-step is a real one (a done env's no-op step would flatter the rate).
+    """
+    env = BatchedSearchEnv(config, n_batch, seed=0)
+    acts = _actions(n_batch, config.n_agents, 256)
+    env.reset()
+    env.step(acts[0])
+    env.reset()
+    steps = 0
+    busy = 0.0
+    while busy < seconds:
+        for k in range(len(acts)):
+            t0 = time.thread_time()
+            env.step(acts[k])
+            busy += time.thread_time() - t0
+            steps += 1
+            if env.done.any():
+                env.reset(env.done.copy())
+    return steps * n_batch * config.n_agents / busy
+
+
+def reference_rate(config: EnvConfig, seconds: float) -> float:
+    """Agent-steps per CPU second of the plain-Python reference on the same work."""
+    env = ReferenceEnv(config, seed=0, stream=0)
+    acts = _actions(1, config.n_agents, 256)[:, 0]
+    env.reset()
+    steps = 0
+    busy = 0.0
+    while busy < seconds:
+        for a in acts:
+            t0 = time.thread_time()
+            env.step(a)
+            busy += time.thread_time() - t0
+            steps += 1
+            if env.done:
+                env.reset()
+    return steps * config.n_agents / busy
+
+
+def compile_seconds() -> tuple[float, float]:
+    """Import + first calls in a fresh interpreter: cold (empty numba cache), then warm."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "NUMBA_NUM_THREADS": "1"}
+        times = []
+        for _ in range(2):
+            out = subprocess.run(
+                [sys.executable, "-c", _COMPILE_SNIPPET],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            times.append(float(out.stdout.strip().splitlines()[-1]))
+    return times[0], times[1]
+
+
+def run(seconds: float = 1.5) -> dict:
+    config = EnvConfig()
+    rates = {b: kernel_rate(config, b, seconds) for b in BATCH_SIZES}
+    ref = reference_rate(config, seconds)
+    cold, warm = compile_seconds()
+    rows = []
+    for b in BATCH_SIZES:
+        rows.append([f"step() agent-steps/s, B={b}", rates[b], "1/s"])
+    rows.append(["reference agent-steps/s", ref, "1/s"])
+    for b in BATCH_SIZES:
+        rows.append([f"ratio kernel/reference, B={b}", rates[b] / ref, "x"])
+    rows.append(["JIT compile, cold cache", cold, "s"])
+    rows.append(["JIT compile, warm cache", warm, "s"])
+    top = rates[BATCH_SIZES[-1]]
+    return {
+        "config": {"n_agents": config.n_agents, "n_targets": config.n_targets, "threads": 1},
+        "timer": "thread CPU time; compile times are wall time of a fresh interpreter",
+        "agent_steps_per_s": {str(b): rates[b] for b in BATCH_SIZES},
+        "reference_agent_steps_per_s": ref,
+        "ratio": {str(b): rates[b] / ref for b in BATCH_SIZES},
+        "compile_s": {"cold": cold, "warm": warm},
+        "goal": {
+            "agent_steps_per_s_at_1024": GOAL_AGENT_STEPS,
+            "ratio": GOAL_RATIO,
+            "met_rate": bool(top >= GOAL_AGENT_STEPS),
+            "met_ratio": bool(top / ref >= GOAL_RATIO),
+        },
+        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
+        "rows": rows,
+    }

@@ -1,0 +1,444 @@
+"""BatchedSearchEnv: B independent episodes of the search model, stepped by numba kernels."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mtsearch.config import EnvConfig
+from mtsearch.env import kernels as K
+from mtsearch.env.generator import MODE_CODES, base_layout, start_layout
+from mtsearch.rng import new_streams
+
+_OWNER = "BatchedSearchEnv"
+_MAX_SEED = 2**63 - 1
+
+
+def _bad(field: str, value: Any, allowed: str) -> ValueError:
+    shown = repr(value)
+    if isinstance(value, np.ndarray) and value.ndim > 0:
+        shown = f"<array shape={value.shape} dtype={value.dtype}>"
+    elif len(shown) > 60:
+        shown = shown[:57] + "..."
+    return ValueError(f"{_OWNER}.{field} = {shown} is invalid: allowed {allowed}")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
+def param_row(config: EnvConfig) -> np.ndarray:
+    """The kernels' parameter row of one config (columns P_* of kernels.py)."""
+    p = np.zeros(K.N_PARAMS)
+    p[K.P_WIDTH] = config.width
+    p[K.P_HEIGHT] = config.height
+    p[K.P_DET_R2] = config.detection_radius**2
+    p[K.P_SAFE] = config.safe_distance
+    p[K.P_AVOID] = config.avoidance_distance
+    p[K.P_AVOID_FACTOR] = config.avoidance_factor
+    p[K.P_SPEED] = config.speed
+    p[K.P_PD] = config.detection_prob
+    p[K.P_PF] = config.false_alarm_prob
+    p[K.P_R1] = config.find_reward
+    p[K.P_R2] = config.all_found_reward
+    p[K.P_RP] = config.boundary_penalty
+    p[K.P_RM] = config.movement_cost
+    p[K.P_ALPHA] = config.collision_alpha
+    p[K.P_BETA] = config.collision_beta
+    norm = math.hypot(*config.reference_direction)
+    p[K.P_REFX] = config.reference_direction[0] / norm
+    p[K.P_REFY] = config.reference_direction[1] / norm
+    p[K.P_RHO] = config.presence_penalty
+    p[K.P_ODOR_NORM] = max(abs(v) for v in config.odor_values) or 1.0
+    p[K.P_MIX] = config.mix_prob_mode0
+    p[K.P_JITTER] = config.target_jitter
+    p[K.P_HEADING0] = K.wrap_angle(config.initial_heading)
+    p[K.P_DETER] = 1.0 if config.deter else 0.0
+    p[K.P_MODE] = MODE_CODES[config.target_mode]
+    for k, e in enumerate(config.odor_edges):
+        p[K.P_EDGE2 + k] = e * e
+    for k, v in enumerate(config.odor_values):
+        p[K.P_ODOR + k] = v
+    return p
+
+
+def _wrap_headings(heading: np.ndarray) -> np.ndarray:
+    """Headings into [-π, π), the kernels' convention."""
+    return heading - 2.0 * np.pi * np.floor((heading + np.pi) / (2.0 * np.pi))
+
+
+class BatchedSearchEnv:
+    """B independent search episodes (paper §3) stepped together.
+
+    `config`: one EnvConfig (then `num_envs` is required) or B configs that agree on
+    n_agents, n_targets, max_steps and the number of actions. With an int `seed`, env b draws
+    from stream key (seed, stream + b); with B seeds, env b draws from (seeds[b], stream).
+    The mode-0 base layout of env b depends only on its seed, never on the stream.
+
+    `threads` > 1 steps chunks of the batch in parallel (numba threads); results are the same
+    numbers as with one thread.
+
+    No auto-reset: once an env is done (terminated or truncated) its later steps are no-ops
+    with zero reward and flags kept, until reset() (or reset(mask) for some envs) starts it anew.
+    """
+
+    def __init__(
+        self,
+        config: EnvConfig | Sequence[EnvConfig],
+        num_envs: int | None = None,
+        seed: int | Sequence[int] = 0,
+        stream: int = 0,
+        *,
+        threads: int = 1,
+    ) -> None:
+        configs = self._configs(config, num_envs)
+        n_batch = len(configs)
+        if not _is_int(threads) or threads < 1:
+            raise _bad("threads", threads, "an integer >= 1 (step() splits the batch into chunks)")
+        self.threads = int(threads)
+        if not _is_int(stream) or not 0 <= stream <= _MAX_SEED:
+            raise _bad("stream", stream, f"an integer in [0, {_MAX_SEED}]")
+        if _is_int(seed):
+            if not 0 <= seed <= _MAX_SEED:
+                raise _bad("seed", seed, f"an integer in [0, {_MAX_SEED}]")
+            seeds = [int(seed)] * n_batch
+            streams = [int(stream) + b for b in range(n_batch)]
+        else:
+            seeds = list(seed) if isinstance(seed, Sequence | np.ndarray) else None
+            if seeds is None or len(seeds) != n_batch:
+                raise _bad("seed", seed, f"an integer or a sequence of {n_batch} integers")
+            for b, s in enumerate(seeds):
+                if not _is_int(s) or not 0 <= s <= _MAX_SEED:
+                    raise _bad(f"seed[{b}]", s, f"an integer in [0, {_MAX_SEED}]")
+            seeds = [int(s) for s in seeds]
+            streams = [int(stream)] * n_batch
+        if streams[-1] > _MAX_SEED:
+            raise _bad("stream", stream, f"stream + num_envs - 1 <= {_MAX_SEED}")
+
+        first = configs[0]
+        self.configs: tuple[EnvConfig, ...] = tuple(configs)
+        self.config = first
+        self.num_envs = n_batch
+        self.n_agents = first.n_agents
+        self.n_targets = first.n_targets
+        self.n_actions = first.n_actions
+        self.max_steps = first.max_steps
+        self.seeds = tuple(seeds)
+        self.streams = tuple(streams)
+        n, m = self.n_agents, self.n_targets
+
+        self._params = np.ascontiguousarray(np.stack([param_row(c) for c in configs]))
+        # (Δφ, cos Δφ, sin Δφ) per action, with math's cos/sin as the reference uses.
+        self._yaw = np.array(
+            [[(a, math.cos(a), math.sin(a)) for a in c.yaw_actions] for c in configs],
+            dtype=np.float64,
+        )
+        self._start = np.ascontiguousarray(np.stack([start_layout(c) for c in configs]))
+        self._base = np.ascontiguousarray(
+            np.stack([base_layout(c, s) for c, s in zip(configs, seeds, strict=True)])
+        )
+        self._rng = new_streams(seeds, streams)
+
+        self._agent_pos = np.zeros((n_batch, n, 2))
+        self._heading = np.zeros((n_batch, n))
+        self._hcos = np.zeros((n_batch, n))
+        self._hsin = np.zeros((n_batch, n))
+        self._target_pos = np.zeros((n_batch, m, 2))
+        self._found = np.zeros((n_batch, m), dtype=np.bool_)
+        self._found_step = np.full((n_batch, m), -1, dtype=np.int64)
+        self._t = np.zeros(n_batch, dtype=np.int64)
+        self._done = np.zeros(n_batch, dtype=np.bool_)
+        self._terminated = np.zeros(n_batch, dtype=np.bool_)
+        self._truncated = np.zeros(n_batch, dtype=np.bool_)
+        self._sensor = np.zeros((n_batch, n))
+        self._odor = np.zeros((n_batch, n))
+        self._obs = np.zeros((n_batch, n, K.observation_dim(n)))
+        self._reward = np.zeros(n_batch)
+        self._components = np.zeros((n_batch, K.N_COMPONENTS))
+        self._push = np.zeros((n_batch, n, 2))
+        self._seen = np.zeros((n_batch, n), dtype=np.int64)
+        self._nearest = np.zeros((n_batch, m))
+        self._all = np.ones(n_batch, dtype=np.bool_)
+        self._started = False
+
+    @staticmethod
+    def _configs(config: Any, num_envs: Any) -> list[EnvConfig]:
+        if isinstance(config, EnvConfig):
+            if not _is_int(num_envs) or num_envs < 1:
+                raise _bad("num_envs", num_envs, "an integer >= 1 when one config is given")
+            return [config] * int(num_envs)
+        if not isinstance(config, Sequence) or len(config) == 0:
+            raise _bad("config", config, "an EnvConfig or a non-empty sequence of EnvConfig")
+        configs = list(config)
+        for b, c in enumerate(configs):
+            if not isinstance(c, EnvConfig):
+                raise _bad(f"config[{b}]", c, "an EnvConfig")
+        if num_envs is not None and num_envs != len(configs):
+            raise _bad("num_envs", num_envs, f"None or len(config) = {len(configs)}")
+        first = configs[0]
+        for b, c in enumerate(configs):
+            for name in ("n_agents", "n_targets", "max_steps", "n_actions"):
+                if getattr(c, name) != getattr(first, name):
+                    raise _bad(
+                        f"config[{b}].{name}",
+                        getattr(c, name),
+                        f"{getattr(first, name)} (all configs of a batch must agree on {name})",
+                    )
+        return configs
+
+    # Sizes -----------------------------------------------------------------------------------
+    @property
+    def observation_dim(self) -> int:
+        return K.observation_dim(self.n_agents)
+
+    @property
+    def state_dim(self) -> int:
+        return K.state_dim(self.n_agents, self.n_targets)
+
+    # Episode control -------------------------------------------------------------------------
+    def reset(self, mask: Any = None) -> np.ndarray:
+        """Start new episodes (all, or where the bool mask [B] is true); returns obs [B, N, D]."""
+        if mask is None:
+            mask = self._all
+        else:
+            arr = np.asarray(mask)
+            if arr.dtype != np.bool_ or arr.shape != (self.num_envs,):
+                raise _bad("reset.mask", mask, f"None or a bool array of shape ({self.num_envs},)")
+            mask = np.ascontiguousarray(arr)
+            if not self._started and not mask.all():
+                raise _bad("reset.mask", mask, "all true (or None) on the first reset")
+        K.reset_kernel(
+            mask,
+            self._params,
+            self.max_steps,
+            self._start,
+            self._base,
+            self._rng,
+            self._agent_pos,
+            self._heading,
+            self._hcos,
+            self._hsin,
+            self._target_pos,
+            self._found,
+            self._found_step,
+            self._t,
+            self._done,
+            self._terminated,
+            self._truncated,
+            self._sensor,
+            self._odor,
+            self._obs,
+        )
+        self._started = True
+        return self._obs.copy()
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Apply actions [B, N] (ints in [0, n_actions)); returns obs, reward, terminated,
+        truncated, info (reward_components, sensor, odor)."""
+        if not self._started:
+            raise RuntimeError(f"{_OWNER}.step called before reset()")
+        acts = self._check_actions(actions)
+        args = (
+            acts,
+            self._params,
+            self._yaw,
+            self.max_steps,
+            self._rng,
+            self._agent_pos,
+            self._heading,
+            self._hcos,
+            self._hsin,
+            self._target_pos,
+            self._found,
+            self._found_step,
+            self._t,
+            self._done,
+            self._terminated,
+            self._truncated,
+            self._sensor,
+            self._odor,
+            self._reward,
+            self._components,
+            self._obs,
+            self._push,
+            self._seen,
+            self._nearest,
+        )
+        if self.threads > 1:
+            K.step_kernel_parallel(self.threads, *args)
+        else:
+            K.step_kernel(*args)
+        comps = self._components.copy()
+        info = {
+            "reward_components": {name: comps[:, k] for k, name in enumerate(K.COMPONENTS)},
+            "sensor": self._sensor.copy(),
+            "odor": self._odor.copy(),
+        }
+        return (
+            self._obs.copy(),
+            self._reward.copy(),
+            self._terminated.copy(),
+            self._truncated.copy(),
+            info,
+        )
+
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        arr = np.asarray(actions)
+        shape = (self.num_envs, self.n_agents)
+        if arr.shape == shape and arr.dtype.kind in "iu":
+            if arr.dtype != np.int64 or not arr.flags.c_contiguous:
+                arr = np.ascontiguousarray(arr, dtype=np.int64)
+            if K.actions_valid(arr, self.n_actions):
+                return arr
+        allowed = f"an integer array of shape {shape} with values in [0, {self.n_actions - 1}]"
+        raise _bad("step.actions", actions, allowed)
+
+    def state(self) -> np.ndarray:
+        """Global state [B, S] (SPEC §1): agents' poses, targets' (x, y, found), t / T_max."""
+        out = np.empty((self.num_envs, self.state_dim))
+        K.state_kernel(
+            self._params,
+            self.max_steps,
+            self._agent_pos,
+            self._hcos,
+            self._hsin,
+            self._target_pos,
+            self._found,
+            self._t,
+            out,
+        )
+        return out
+
+    def observe(self) -> np.ndarray:
+        """The current observations [B, N, D]."""
+        return self._obs.copy()
+
+    def set_state(
+        self,
+        agent_pos: Any = None,
+        heading: Any = None,
+        target_pos: Any = None,
+        found: Any = None,
+        t: Any = None,
+    ) -> np.ndarray:
+        """Place agents, headings, targets, found flags and time exactly; returns obs.
+
+        Each argument may have the full batch shape or lack the batch axis (then it applies
+        to every env). Targets newly marked found get found_step = t; the sensor flag clears;
+        envs with every target found count as terminated.
+        """
+        if not self._started:
+            self.reset()
+        b, n, m = self.num_envs, self.n_agents, self.n_targets
+        if agent_pos is not None:
+            self._agent_pos[...] = self._points("agent_pos", agent_pos, n)
+        if heading is not None:
+            self._heading[...] = _wrap_headings(self._array("heading", heading, (b, n), np.float64))
+        if target_pos is not None:
+            self._target_pos[...] = self._points("target_pos", target_pos, m)
+        if t is not None:
+            arr = np.broadcast_to(np.asarray(t), (b,)) if np.ndim(t) == 0 else np.asarray(t)
+            if arr.shape != (b,) or arr.dtype.kind not in "iu":
+                raise _bad(
+                    "set_state.t", t, f"an integer or {b} integers in [0, {self.max_steps - 1}]"
+                )
+            if arr.min() < 0 or arr.max() >= self.max_steps:
+                raise _bad("set_state.t", t, f"integers in [0, {self.max_steps - 1}]")
+            self._t[...] = arr
+        if found is not None:
+            arr = self._array("found", found, (b, m), np.bool_)
+            newly = arr & ~self._found
+            self._found_step[newly] = np.broadcast_to(self._t[:, None], (b, m))[newly]
+            self._found_step[~arr] = -1
+            self._found[...] = arr
+        self._sensor[...] = 0.0
+        self._terminated[...] = self._found.all(axis=1)
+        self._truncated[...] = False
+        self._done[...] = self._terminated
+        K.observe_kernel(
+            self._params,
+            self.max_steps,
+            self._agent_pos,
+            self._heading,
+            self._hcos,
+            self._hsin,
+            self._target_pos,
+            self._found,
+            self._t,
+            self._sensor,
+            self._odor,
+            self._obs,
+        )
+        return self._obs.copy()
+
+    def _points(self, name: str, value: Any, count: int) -> np.ndarray:
+        arr = self._array(name, value, (self.num_envs, count, 2), np.float64)
+        w = self._params[:, K.P_WIDTH, None]
+        h = self._params[:, K.P_HEIGHT, None]
+        inside = (arr[..., 0] >= 0) & (arr[..., 0] <= w) & (arr[..., 1] >= 0) & (arr[..., 1] <= h)
+        if not inside.all():
+            raise _bad(f"set_state.{name}", value, "points inside the area [0, m] x [0, n]")
+        return arr
+
+    def _array(self, name: str, value: Any, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+        arr = np.asarray(value)
+        ok_kind = arr.dtype == np.bool_ if dtype is np.bool_ else arr.dtype.kind in "iuf"
+        if ok_kind and arr.shape == shape[1:]:
+            arr = np.broadcast_to(arr, shape)
+        if not ok_kind or arr.shape != shape or not np.isfinite(arr.astype(np.float64)).all():
+            raise _bad(f"set_state.{name}", value, f"finite values of shape {shape} or {shape[1:]}")
+        return np.ascontiguousarray(arr, dtype=dtype)
+
+    # Read-only views -------------------------------------------------------------------------
+    @staticmethod
+    def _view(arr: np.ndarray) -> np.ndarray:
+        v = arr.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def agent_pos(self) -> np.ndarray:
+        return self._view(self._agent_pos)
+
+    @property
+    def heading(self) -> np.ndarray:
+        return self._view(self._heading)
+
+    @property
+    def target_pos(self) -> np.ndarray:
+        return self._view(self._target_pos)
+
+    @property
+    def found(self) -> np.ndarray:
+        return self._view(self._found)
+
+    @property
+    def found_step(self) -> np.ndarray:
+        return self._view(self._found_step)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._view(self._t)
+
+    @property
+    def done(self) -> np.ndarray:
+        return self._view(self._done)
+
+    @property
+    def terminated(self) -> np.ndarray:
+        return self._view(self._terminated)
+
+    @property
+    def truncated(self) -> np.ndarray:
+        return self._view(self._truncated)
+
+    @property
+    def sensor(self) -> np.ndarray:
+        return self._view(self._sensor)
+
+    @property
+    def odor(self) -> np.ndarray:
+        return self._view(self._odor)

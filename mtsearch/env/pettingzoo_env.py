@@ -1,0 +1,122 @@
+"""parallel_env: one search episode as a PettingZoo ParallelEnv, on the batched kernels."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from mtsearch.config import EnvConfig
+from mtsearch.env.batched import BatchedSearchEnv
+from mtsearch.env.viewer import render_frame
+
+RENDER_MODES = ("rgb_array",)
+
+
+class SearchParallelEnv(ParallelEnv):
+    """N agents share the team reward of Eq. 7; each sees its SPEC §1 observation.
+
+    reset(seed=s) starts the episode stream (s, 0) anew; reset() continues the current one.
+    All agents finish together (all targets found, or T_max).
+    """
+
+    metadata = {
+        "render_modes": list(RENDER_MODES),
+        "name": "mtsearch_v0",
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self, config: EnvConfig | None = None, seed: int = 0, render_mode: str | None = None
+    ) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"parallel_env.render_mode = {render_mode!r} is invalid: allowed None, 'rgb_array'"
+            )
+        self.config = config if config is not None else EnvConfig()
+        self.render_mode = render_mode
+        self.possible_agents = [f"agent_{i}" for i in range(self.config.n_agents)]
+        self.agents: list[str] = []
+        self._env = BatchedSearchEnv(self.config, 1, seed=seed)
+        self._trail: list[np.ndarray] = []
+        dim = self._env.observation_dim
+        self._obs_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float64)
+        self._act_space = spaces.Discrete(self.config.n_actions)
+        self.state_space = spaces.Box(-1.0, 1.0, shape=(self._env.state_dim,), dtype=np.float64)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_space  # one shared object, as the API asks
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return self._act_space
+
+    @property
+    def batched(self) -> BatchedSearchEnv:
+        """The underlying one-env BatchedSearchEnv (views, set_state)."""
+        return self._env
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._env = BatchedSearchEnv(self.config, 1, seed=seed)
+        obs = self._env.reset()[0]
+        self.agents = list(self.possible_agents)
+        self._trail = [self._env.agent_pos[0].copy()]
+        return self._split(obs), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("parallel_env.step called on a finished episode; call reset()")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(
+                f"parallel_env.step.actions = {sorted(actions)!r} is invalid: "
+                f"allowed a dict with an action for every live agent (missing {missing})"
+            )
+        acts = np.array([[int(actions[a]) for a in self.possible_agents]], dtype=np.int64)
+        obs, reward, term, trunc, info = self._env.step(acts)
+        self._trail.append(self._env.agent_pos[0].copy())
+        r = float(reward[0])
+        comps = {k: float(v[0]) for k, v in info["reward_components"].items()}
+        agents = self.agents
+        observations = self._split(obs[0])
+        rewards = dict.fromkeys(agents, r)
+        terminations = dict.fromkeys(agents, bool(term[0]))
+        truncations = dict.fromkeys(agents, bool(trunc[0]))
+        infos = {
+            a: {"reward_components": comps, "sensor": float(info["sensor"][0, i])}
+            for i, a in enumerate(agents)
+        }
+        if term[0] or trunc[0]:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        return {a: obs[i].copy() for i, a in enumerate(self.possible_agents)}
+
+    def state(self) -> np.ndarray:
+        return self._env.state()[0]
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        e = self._env
+        return render_frame(
+            self.config,
+            e.agent_pos[0],
+            e.target_pos[0],
+            e.found[0],
+            trails=np.stack(self._trail) if self._trail else None,
+            title=f"t = {int(e.t[0])}",
+        )
+
+    def close(self) -> None:
+        self.agents = []
+
+
+def parallel_env(
+    config: EnvConfig | None = None, seed: int = 0, render_mode: str | None = None
+) -> SearchParallelEnv:
+    """The search model (paper §3) as a PettingZoo ParallelEnv."""
+    return SearchParallelEnv(config, seed=seed, render_mode=render_mode)

@@ -1,0 +1,250 @@
+"""One search episode in plain Python loops: the test oracle and the benchmark baseline.
+
+Written from the paper and SPEC §1 directly off an EnvConfig, sharing only the RNG functions
+with the kernels, so it consumes the same draws in the same order (see kernels.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mtsearch.config import EnvConfig, start_positions
+from mtsearch.env.generator import LAYOUT_STREAM
+from mtsearch.env.kernels import COMPONENTS
+from mtsearch.rng import seed_stream, uniform
+
+
+def _wrap(phi: float) -> float:
+    return phi - 2.0 * math.pi * math.floor((phi + math.pi) / (2.0 * math.pi))
+
+
+def _clip(v: float, hi: float) -> float:
+    return min(max(v, 0.0), hi)
+
+
+def _stream(seed: int, stream: int) -> np.ndarray:
+    rng = np.empty(4, dtype=np.uint64)
+    seed_stream(rng, np.uint64(seed), np.uint64(stream))
+    return rng
+
+
+class ReferenceEnv:
+    """The episode stream (seed, stream) of BatchedSearchEnv, one env, in Python.
+
+    Like the batched env, call reset() before the first step.
+    """
+
+    def __init__(self, config: EnvConfig, seed: int = 0, stream: int = 0) -> None:
+        self.cfg = config
+        self.rng = _stream(seed, stream)
+        c = config
+        if c.target_mode == 2 and c.fixed_targets is not None:
+            self.base = [list(p) for p in c.fixed_targets]
+        else:
+            layout_seed = c.fixed_layout_seed if c.target_mode == 2 else seed
+            lrng = _stream(layout_seed, LAYOUT_STREAM)
+            self.base = [self._uniform_point(lrng) for _ in range(c.n_targets)]
+
+    def _uniform_point(self, rng: np.ndarray) -> list[float]:
+        x = uniform(rng) * self.cfg.width
+        y = uniform(rng) * self.cfg.height
+        return [x, y]
+
+    def _jittered(self, p: list[float]) -> list[float]:
+        j = self.cfg.target_jitter
+        x = p[0] + j * (2.0 * uniform(self.rng) - 1.0)
+        y = p[1] + j * (2.0 * uniform(self.rng) - 1.0)
+        return [_clip(x, self.cfg.width), _clip(y, self.cfg.height)]
+
+    def reset(self) -> np.ndarray:
+        c = self.cfg
+        self.pos = [list(p) for p in start_positions(c)]
+        self.heading = [_wrap(c.initial_heading)] * c.n_agents
+        self._unit_headings()
+        mode = c.target_mode
+        if mode == "mix":
+            mode = 0 if uniform(self.rng) < c.mix_prob_mode0 else 1
+            deter = False
+        else:
+            deter = c.deter
+        if mode == 1:
+            self.targets = [self._uniform_point(self.rng) for _ in range(c.n_targets)]
+        elif mode == 0 and not deter:
+            self.targets = [self._jittered(p) for p in self.base]
+        else:
+            self.targets = [list(p) for p in self.base]
+        self.found = [False] * c.n_targets
+        self.found_step = [-1] * c.n_targets
+        self.t = 0
+        self.done = self.terminated = self.truncated = False
+        self.sensor = [0.0] * c.n_agents
+        self.odor = self._odor()
+        return self.observe()
+
+    def set_state(self, agent_pos=None, heading=None, target_pos=None, found=None, t=None):
+        if agent_pos is not None:
+            self.pos = [[float(x), float(y)] for x, y in agent_pos]
+        if heading is not None:
+            self.heading = [_wrap(float(h)) for h in heading]
+            self._unit_headings()
+        if target_pos is not None:
+            self.targets = [[float(x), float(y)] for x, y in target_pos]
+        if t is not None:
+            self.t = int(t)
+        if found is not None:
+            for j, f in enumerate(found):
+                if f and not self.found[j]:
+                    self.found_step[j] = self.t
+                if not f:
+                    self.found_step[j] = -1
+            self.found = [bool(f) for f in found]
+        self.sensor = [0.0] * self.cfg.n_agents
+        self.done = self.terminated = all(self.found)
+        self.truncated = False
+        self.odor = self._odor()
+        return self.observe()
+
+    def _unit_headings(self) -> None:
+        """(cos φ, sin φ) per agent; steps then turn them by the angle-sum rule."""
+        self.hcos = [math.cos(h) for h in self.heading]
+        self.hsin = [math.sin(h) for h in self.heading]
+
+    def _ring(self, d: float) -> float:
+        e = self.cfg.odor_edges
+        v = self.cfg.odor_values
+        if d <= e[0] or d > e[3]:  # Eq. 5: 0 within the innermost edge and beyond 20
+            return 0.0
+        if d <= e[1]:
+            return v[0]
+        if d <= e[2]:
+            return v[1]
+        return v[2]
+
+    def _odor(self) -> list[float]:
+        out = []
+        for x, y in self.pos:
+            rings = [
+                self._ring(math.dist((x, y), tp))
+                for tp, f in zip(self.targets, self.found, strict=True)
+                if not f
+            ]
+            out.append(max(rings) if rings else 0.0)
+        return out
+
+    def step(self, actions) -> tuple[np.ndarray, float, bool, bool, dict[str, float]]:
+        c = self.cfg
+        n = c.n_agents
+        comp = dict.fromkeys(COMPONENTS, 0.0)
+        if self.done:
+            return self.observe(), 0.0, self.terminated, self.truncated, comp
+        yaw = c.yaw_actions
+        # 1-2: turn and move (Eq. 1-2), clip, r_p per clipped agent.
+        for i in range(n):
+            dphi = yaw[int(actions[i])]
+            self.heading[i] = _wrap(self.heading[i] + dphi)
+            # cos(φ + Δφ), sin(φ + Δφ) by the angle-sum rule, as the kernels compute them.
+            cos_phi, sin_phi = self.hcos[i], self.hsin[i]
+            self.hcos[i] = cos_phi * math.cos(dphi) - sin_phi * math.sin(dphi)
+            self.hsin[i] = sin_phi * math.cos(dphi) + cos_phi * math.sin(dphi)
+            x = self.pos[i][0] + c.speed * self.hcos[i]
+            y = self.pos[i][1] + c.speed * self.hsin[i]
+            if not (0.0 <= x <= c.width and 0.0 <= y <= c.height):
+                comp["boundary"] += c.boundary_penalty
+            self.pos[i] = [_clip(x, c.width), _clip(y, c.height)]
+        # 3: collision penalty per agent of each close pair (Eq. 6).
+        rx, ry = c.reference_direction
+        rnorm = math.hypot(rx, ry)
+        for i in range(n):
+            for j in range(i + 1, n):
+                d = math.dist(self.pos[i], self.pos[j])
+                if d < c.safe_distance:
+                    for k in (i, j):
+                        hx, hy = self.hcos[k], self.hsin[k]
+                        cos_ref = (hx * rx + hy * ry) / (math.hypot(hx, hy) * rnorm)
+                        angle = math.acos(min(max(cos_ref, -1.0), 1.0))
+                        r_c = -c.collision_alpha * d - c.collision_beta / math.pi * angle  # Eq. 6
+                        comp["collision"] += r_c
+        # 4: avoidance push from the pre-push positions (Eq. 3-4), then clip.
+        pushes = [[0.0, 0.0] for _ in range(n)]
+        gain = c.safe_distance * c.avoidance_factor * c.speed
+        for i in range(n):
+            for j in range(n):
+                if i == j:
+                    continue
+                dx = self.pos[i][0] - self.pos[j][0]
+                dy = self.pos[i][1] - self.pos[j][1]
+                d2 = dx * dx + dy * dy
+                if 0.0 < d2 < c.avoidance_distance**2:
+                    pushes[i][0] += gain * dx / d2
+                    pushes[i][1] += gain * dy / d2
+        for i in range(n):
+            self.pos[i] = [
+                _clip(self.pos[i][0] + pushes[i][0], c.width),
+                _clip(self.pos[i][1] + pushes[i][1], c.height),
+            ]
+        # 5: detection, draws target by target, agent by agent; then false alarms.
+        step = self.t + 1
+        in_range = [False] * n
+        hit = [False] * n
+        n_new = 0
+        for j in range(c.n_targets):
+            if self.found[j]:
+                continue
+            seen_by = False
+            for i in range(n):
+                if math.dist(self.pos[i], self.targets[j]) <= c.detection_radius:
+                    in_range[i] = True
+                    if uniform(self.rng) < c.detection_prob:
+                        hit[i] = True
+                        seen_by = True
+            if seen_by:
+                self.found[j] = True
+                self.found_step[j] = step
+                n_new += 1
+        for i in range(n):
+            if not in_range[i]:
+                hit[i] = uniform(self.rng) < c.false_alarm_prob
+        self.sensor = [1.0 if h else 0.0 for h in hit]
+        # 6: odor, max ring over unfound targets.
+        self.odor = self._odor()
+        # 7-8: reward (Eq. 7) and episode end.
+        self.t = step
+        all_found = all(self.found)
+        comp["movement"] = c.movement_cost * n
+        comp["odor"] = sum(self.odor)
+        comp["find"] = c.find_reward * n * n_new
+        if all_found and n_new > 0:
+            comp["all_found"] = c.all_found_reward
+        self.terminated = all_found
+        self.truncated = not all_found and step >= c.max_steps
+        self.done = self.terminated or self.truncated
+        if self.done:
+            comp["presence"] = -c.presence_penalty * step / c.max_steps
+        reward = sum(comp[k] for k in COMPONENTS)
+        return self.observe(), reward, self.terminated, self.truncated, comp
+
+    def observe(self) -> np.ndarray:
+        c = self.cfg
+        norm = max(abs(v) for v in c.odor_values) or 1.0
+        frac = sum(self.found) / c.n_targets
+        rows = []
+        for i, (x, y) in enumerate(self.pos):
+            row = [x / c.width, y / c.height, self.hcos[i], self.hsin[i]]
+            for j, (xj, yj) in enumerate(self.pos):
+                if j != i:
+                    row += [(xj - x) / c.width, (yj - y) / c.height]
+            row += [self.sensor[i], self.odor[i] / norm, frac, self.t / c.max_steps]
+            rows.append(row)
+        return np.array(rows)
+
+    def state(self) -> np.ndarray:
+        c = self.cfg
+        out = []
+        for (x, y), hc, hs in zip(self.pos, self.hcos, self.hsin, strict=True):
+            out += [x / c.width, y / c.height, hc, hs]
+        for (x, y), f in zip(self.targets, self.found, strict=True):
+            out += [x / c.width, y / c.height, 1.0 if f else 0.0]
+        out.append(self.t / c.max_steps)
+        return np.array(out)

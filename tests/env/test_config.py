@@ -1,0 +1,99 @@
+"""Every EnvConfig validation rule raises one ValueError naming the field and allowed values."""
+
+import math
+
+import pytest
+
+from mtsearch import EnvConfig
+
+# (field named in the message, overrides that break exactly that rule)
+BAD = [
+    ("width", {"width": 0.0}),
+    ("width", {"width": "100"}),
+    ("height", {"height": -1.0}),
+    ("height", {"height": math.inf}),
+    ("n_agents", {"n_agents": 0}),
+    ("n_agents", {"n_agents": 65}),
+    ("n_agents", {"n_agents": 2.0}),
+    ("n_agents", {"n_agents": True}),
+    ("n_targets", {"n_targets": 0}),
+    ("n_targets", {"n_targets": 1025}),
+    ("avoidance_distance", {"avoidance_distance": 0.0}),
+    ("safe_distance", {"safe_distance": 0.0}),
+    ("safe_distance", {"safe_distance": 3.0}),  # R_s < D_a
+    ("detection_radius", {"detection_radius": 0.0}),
+    ("avoidance_factor", {"avoidance_factor": -0.1}),
+    ("speed", {"speed": 0.0}),
+    ("max_yaw", {"max_yaw": -0.1}),
+    ("max_yaw", {"max_yaw": 4.0}),
+    ("yaw_actions_deg", {"yaw_actions_deg": (0.0,)}),
+    ("yaw_actions_deg", {"yaw_actions_deg": tuple(range(17))}),
+    ("yaw_actions_deg[1]", {"yaw_actions_deg": (0.0, 50.0, -20.0)}),  # beyond θ_max = 45°
+    ("yaw_actions_deg[2]", {"yaw_actions_deg": (0.0, 20.0, math.nan)}),
+    ("yaw_actions_deg[1]", {"max_yaw": math.radians(10), "yaw_actions_deg": (0.0, 20.0)}),
+    ("detection_prob", {"detection_prob": 1.1}),
+    ("detection_prob", {"detection_prob": -0.1}),
+    ("false_alarm_prob", {"false_alarm_prob": 1.5}),
+    ("odor_edges", {"odor_edges": (14.0, 16.0, 18.0)}),
+    ("odor_edges", {"odor_edges": (14.0, 18.0, 16.0, 20.0)}),
+    ("odor_edges[0]", {"odor_edges": (-1.0, 16.0, 18.0, 20.0)}),
+    ("odor_values", {"odor_values": (3.0, 2.0)}),
+    ("odor_values[1]", {"odor_values": (3.0, math.inf, 1.0)}),
+    ("find_reward", {"find_reward": math.nan}),
+    ("all_found_reward", {"all_found_reward": "100"}),
+    ("boundary_penalty", {"boundary_penalty": math.inf}),
+    ("movement_cost", {"movement_cost": None}),
+    ("collision_alpha", {"collision_alpha": math.nan}),
+    ("collision_beta", {"collision_beta": math.nan}),
+    ("presence_penalty", {"presence_penalty": -math.inf}),
+    ("reference_direction", {"reference_direction": (0.0, 0.0)}),
+    ("reference_direction", {"reference_direction": (0.0, 1.0, 0.0)}),
+    ("reference_direction[0]", {"reference_direction": (math.nan, 1.0)}),
+    ("max_steps", {"max_steps": 0}),
+    ("max_steps", {"max_steps": 10.5}),
+    ("gamma", {"gamma": 1.5}),
+    ("omega1", {"omega1": -0.1}),
+    ("start", {"start": "diagonal"}),
+    ("start_y", {"start_y": 101.0}),
+    ("start_y", {"start_y": -1.0}),
+    ("initial_heading", {"initial_heading": math.inf}),
+    ("target_mode", {"target_mode": 3}),
+    ("target_mode", {"target_mode": "uniform"}),
+    ("target_mode", {"target_mode": True}),
+    ("mix_prob_mode0", {"mix_prob_mode0": 2.0}),
+    ("deter", {"deter": 1}),
+    ("target_jitter", {"target_jitter": -1.0}),
+    ("fixed_layout_seed", {"fixed_layout_seed": -1}),
+    ("fixed_targets", {"target_mode": 2, "n_targets": 2, "fixed_targets": ((1.0, 1.0),)}),
+    ("fixed_targets[0]", {"n_targets": 1, "fixed_targets": ((1.0, 1.0, 1.0),)}),
+    ("fixed_targets[0][0]", {"n_targets": 1, "fixed_targets": ((101.0, 1.0),)}),
+    ("fixed_targets[0][1]", {"n_targets": 1, "fixed_targets": ((1.0, -1.0),)}),
+    # 64 centralized agents 2·R_s apart need 126 units of a 100-wide area.
+    ("start", {"start": "centralized", "n_agents": 64}),
+]
+
+
+@pytest.mark.parametrize(
+    ("field", "overrides"), BAD, ids=[f"{f}-{i}" for i, (f, _) in enumerate(BAD)]
+)
+def test_bad_value_names_field_value_and_range(field, overrides):
+    with pytest.raises(ValueError) as err:
+        EnvConfig(**overrides)
+    msg = str(err.value)
+    assert msg.startswith(f"EnvConfig.{field} = "), msg
+    assert "allowed" in msg
+
+
+def test_defaults_are_table_1():
+    c = EnvConfig()
+    assert (c.width, c.height, c.n_agents, c.n_targets) == (100.0, 100.0, 3, 15)
+    assert (c.detection_radius, c.safe_distance, c.avoidance_distance) == (14.0, 1.0, 3.0)
+    assert (c.detection_prob, c.false_alarm_prob, c.max_steps) == (0.9, 0.1, 400)
+    assert c.yaw_actions == pytest.approx((0.0, math.pi / 9, -math.pi / 9))
+
+
+def test_json_round_trip_and_unknown_keys():
+    c = EnvConfig(target_mode=2, n_targets=2, fixed_targets=((1.0, 2.0), (3.0, 4.0)))
+    assert EnvConfig.from_json(c.to_json()) == c
+    with pytest.raises(ValueError, match="unknown key.*colour"):
+        EnvConfig.from_dict({**c.to_dict(), "colour": "red"})

@@ -1,0 +1,23 @@
+"""make bench: the env benchmark measures positive rates; the runner writes JSON and a table."""
+
+import json
+
+from mtsearch import EnvConfig
+from mtsearch.bench import __main__ as bench_main
+from mtsearch.bench import env as bench_env
+
+
+def test_rates_are_positive_and_kernel_beats_reference():
+    cfg = EnvConfig()
+    fast = bench_env.kernel_rate(cfg, 64, seconds=0.05)
+    slow = bench_env.reference_rate(cfg, seconds=0.05)
+    assert slow > 0 and fast > 10 * slow
+
+
+def test_runner_writes_json_and_prints_rows(tmp_path, monkeypatch, capsys):
+    fake = {"rows": [["thing/s", 1234567.0, "1/s"], ["ratio", 2.5, "x"]], "extra": 1}
+    monkeypatch.setattr(bench_env, "run", lambda: fake)
+    assert bench_main.main(["--out", str(tmp_path), "--only", "env"]) == 0
+    assert json.loads((tmp_path / "env.json").read_text()) == fake
+    out = capsys.readouterr().out
+    assert "thing/s" in out and "1,234,567" in out and "2.5" in out

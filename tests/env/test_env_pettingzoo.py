@@ -1,0 +1,78 @@
+"""parallel_env: PettingZoo API, multi-step determinism, rgb_array rendering."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+from mtsearch import EnvConfig
+from mtsearch.env import BatchedSearchEnv, parallel_env
+
+
+def test_parallel_api_test_passes():
+    parallel_api_test(parallel_env(EnvConfig(max_steps=60)), num_cycles=100)
+
+
+def test_spaces_contain_observations():
+    env = parallel_env()
+    obs, _ = env.reset(seed=1)
+    for agent, o in obs.items():
+        assert env.observation_space(agent).contains(o)
+        assert env.action_space(agent).n == 3
+    assert env.state_space.contains(env.state())
+
+
+def _trajectory(seed, steps=120):
+    env = parallel_env(EnvConfig(max_steps=steps), seed=seed)
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(0)
+    out = [np.stack(list(obs.values()))]
+    rewards = []
+    while env.agents:
+        acts = {a: int(rng.integers(3)) for a in env.agents}
+        obs, rew, *_ = env.step(acts)
+        out.append(np.stack(list(obs.values())))
+        rewards.append(rew["agent_0"])
+    return np.stack(out), np.array(rewards)
+
+
+def test_multi_step_determinism():
+    a_obs, a_rew = _trajectory(5)
+    b_obs, b_rew = _trajectory(5)
+    np.testing.assert_array_equal(a_obs, b_obs)
+    np.testing.assert_array_equal(a_rew, b_rew)
+    c_obs, _ = _trajectory(6)
+    assert not np.array_equal(a_obs[: len(c_obs)], c_obs[: len(a_obs)])
+    assert len(a_rew) == 120  # truncation at T_max ends every agent
+
+
+def test_same_episode_as_batched_env():
+    env = parallel_env(seed=3)
+    obs, _ = env.reset()
+    batched = BatchedSearchEnv(EnvConfig(), 1, seed=3)
+    np.testing.assert_array_equal(np.stack(list(obs.values())), batched.reset()[0])
+    obs, rew, *_ = env.step({a: 1 for a in env.agents})
+    b_obs, b_rew, *_ = batched.step(np.ones((1, 3), np.int64))
+    np.testing.assert_array_equal(np.stack(list(obs.values())), b_obs[0])
+    assert rew["agent_2"] == b_rew[0]
+
+
+def test_rgb_array_render():
+    env = parallel_env(render_mode="rgb_array", seed=0)
+    env.reset()
+    env.step({a: 0 for a in env.agents})
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    # Agent 0 is drawn in green, unfound targets in black.
+    green = (frame[..., 1] > 100) & (frame[..., 0] < 60) & (frame[..., 2] < 60)
+    black = (frame < 30).all(axis=-1)
+    assert green.sum() > 20 and black.sum() > 20
+    assert parallel_env().render() is None
+
+
+def test_bad_render_mode_and_missing_actions():
+    with pytest.raises(ValueError, match="render_mode"):
+        parallel_env(render_mode="human")
+    env = parallel_env()
+    env.reset()
+    with pytest.raises(ValueError, match="agent_1"):
+        env.step({"agent_0": 0})

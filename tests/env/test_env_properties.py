@@ -1,0 +1,65 @@
+"""Hypothesis properties over random configs, seeds and action sequences."""
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mtsearch import EnvConfig
+from mtsearch.env import COMPONENTS, BatchedSearchEnv
+
+configs = st.builds(
+    EnvConfig,
+    width=st.floats(20.0, 150.0),
+    height=st.floats(20.0, 150.0),
+    n_agents=st.integers(1, 4),
+    n_targets=st.integers(1, 6),
+    detection_radius=st.floats(1.0, 30.0),
+    speed=st.floats(0.5, 5.0),
+    detection_prob=st.floats(0.0, 1.0),
+    false_alarm_prob=st.floats(0.0, 1.0),
+    start=st.sampled_from(["distributed", "centralized"]),
+    start_y=st.floats(0.0, 20.0),
+    initial_heading=st.floats(-10.0, 10.0),
+    target_mode=st.sampled_from([0, 1, 2, "mix"]),
+    deter=st.booleans(),
+    max_steps=st.integers(1, 40),
+)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    cfg=configs,
+    seed=st.integers(0, 2**63 - 1),
+    action_seed=st.integers(0, 2**32 - 1),
+)
+def test_invariants_of_random_episodes(cfg, seed, action_seed):
+    env = BatchedSearchEnv(cfg, 2, seed=seed)
+    env.reset()
+    rng = np.random.default_rng(action_seed)
+    n_found = env.found.sum(axis=1)
+    for _ in range(cfg.max_steps + 2):
+        was_done = env.done.copy()
+        t_before = env.t.copy()
+        _, reward, term, trunc, info = env.step(rng.integers(0, 3, (2, cfg.n_agents)))
+        pos = env.agent_pos
+        # Agents never leave the area.
+        assert (pos[..., 0] >= 0.0).all() and (pos[..., 0] <= cfg.width).all()
+        assert (pos[..., 1] >= 0.0).all() and (pos[..., 1] <= cfg.height).all()
+        assert ((env.heading >= -math.pi) & (env.heading < math.pi)).all()
+        # Found counts never fall; each found target knows its step.
+        now = env.found.sum(axis=1)
+        assert (now >= n_found).all()
+        n_found = now
+        assert ((env.found_step >= 0) == env.found).all()
+        # Components sum to the reward.
+        total = sum(info["reward_components"][k] for k in COMPONENTS)
+        np.testing.assert_allclose(total, reward, rtol=0, atol=1e-9)
+        # Time advances only in running envs; done envs stay done with zero reward.
+        np.testing.assert_array_equal(env.t, t_before + ~was_done)
+        assert (reward[was_done] == 0.0).all()
+        assert not (term & trunc).any()
+        np.testing.assert_array_equal(env.done, term | trunc)
+    assert env.done.all()
+    assert (env.t <= cfg.max_steps).all()

@@ -1,0 +1,99 @@
+"""The numba kernels equal the plain-Python reference to 1e-12 on random states."""
+
+import numpy as np
+import pytest
+
+from mtsearch import EnvConfig
+from mtsearch.env import COMPONENTS, BatchedSearchEnv
+from mtsearch.env.reference import ReferenceEnv
+
+
+def _random_state(rng, cfg):
+    n, m = cfg.n_agents, cfg.n_targets
+    # Agents in a small box so pairs collide and push; targets near them so they get found.
+    centre = rng.uniform(3.0, 97.0, 2)
+    agents = np.clip(centre + rng.uniform(-2.0, 2.0, (n, 2)), 0.0, 100.0)
+    if rng.random() < 0.3:
+        agents[0, 0] = rng.choice([0.0, 100.0])  # on the boundary
+    if n > 1 and rng.random() < 0.2:
+        agents[1] = agents[0]  # d = 0
+    targets = np.clip(centre + rng.uniform(-25.0, 25.0, (m, 2)), 0.0, 100.0)
+    return {
+        "agent_pos": agents,
+        "heading": rng.uniform(-4.0, 4.0, n),
+        "target_pos": targets,
+        "found": rng.random(m) < 0.3,
+        "t": int(rng.integers(0, cfg.max_steps)),
+    }
+
+
+CONFIGS = [
+    EnvConfig(max_steps=60),
+    EnvConfig(start="centralized", target_mode=1, n_agents=5, n_targets=7, max_steps=60),
+    EnvConfig(
+        target_mode=0,
+        deter=True,
+        n_agents=2,
+        n_targets=4,
+        detection_prob=0.5,
+        false_alarm_prob=0.3,
+        odor_values=(-1.0, 2.0, 4.0),
+        reference_direction=(1.0, 1.0),
+        max_steps=60,
+        yaw_actions_deg=(0.0, 45.0, -45.0, 10.0),
+    ),
+    EnvConfig(target_mode=2, n_agents=1, n_targets=3, max_steps=60, presence_penalty=2.0),
+]
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
+def test_kernel_equals_reference_on_random_states(cfg):
+    rng = np.random.default_rng(7)
+    seeds = [11, 12, 13]
+    env = BatchedSearchEnv([cfg] * 3, seed=seeds, stream=5)
+    refs = [ReferenceEnv(cfg, s, 5) for s in seeds]
+    for _episode in range(4):
+        obs = env.reset()
+        for b, r in enumerate(refs):
+            np.testing.assert_allclose(obs[b], r.reset(), rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(env.target_pos[b], np.array(r.targets))
+        states = [_random_state(rng, cfg) for _ in refs]
+        batch = {k: np.stack([s[k] for s in states]) for k in states[0]}
+        obs = env.set_state(**batch)
+        for b, r in enumerate(refs):
+            np.testing.assert_allclose(obs[b], r.set_state(**states[b]), rtol=0, atol=1e-12)
+        for _step in range(40):
+            acts = rng.integers(0, cfg.n_actions, (3, cfg.n_agents))
+            obs, reward, term, trunc, info = env.step(acts)
+            for b, r in enumerate(refs):
+                r_obs, r_reward, r_term, r_trunc, r_comp = r.step(acts[b])
+                np.testing.assert_allclose(obs[b], r_obs, rtol=0, atol=1e-12)
+                assert reward[b] == pytest.approx(r_reward, rel=0, abs=1e-12)
+                assert (term[b], trunc[b]) == (r_term, r_trunc)
+                for k in COMPONENTS:
+                    assert info["reward_components"][k][b] == pytest.approx(r_comp[k], abs=1e-12)
+                np.testing.assert_allclose(env.state()[b], r.state(), rtol=0, atol=1e-12)
+                assert env.found_step[b].tolist() == r.found_step
+
+
+def test_reference_runs_a_whole_default_episode_like_the_kernel():
+    cfg = EnvConfig()
+    env = BatchedSearchEnv(cfg, 2, seed=3)
+    refs = [ReferenceEnv(cfg, 3, b) for b in range(2)]
+    env.reset()
+    for r in refs:
+        r.reset()
+    rng = np.random.default_rng(0)
+    total = np.zeros(2)
+    r_total = [0.0, 0.0]
+    for _ in range(cfg.max_steps):
+        acts = rng.integers(0, 3, (2, 3))
+        _, reward, term, trunc, _ = env.step(acts)
+        total += reward
+        for b, r in enumerate(refs):
+            r_total[b] += r.step(acts[b])[1]
+        if (term | trunc).all():
+            break
+    assert env.done.all()
+    np.testing.assert_allclose(total, r_total, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(env.agent_pos, [r.pos for r in refs], rtol=0, atol=1e-12)
