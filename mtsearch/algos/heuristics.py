@@ -1,0 +1,222 @@
+"""Heuristic references no paper row has (SPEC §4): uniform random actions and a
+boustrophedon (lawnmower) sweep with lanes 2·R_v apart, split between the agents.
+
+Neither learns: `train` only scores the evaluation protocols. Their "training curve" is the
+paper protocol's episodes, since a fixed policy's training episodes would be draws from the
+same distribution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mtsearch.config import EnvConfig
+from mtsearch.validation import check_int, fail, reject_unknown
+
+
+@dataclass(frozen=True)
+class HeuristicConfig:
+    checkpoints: int = 51  # paper protocol episodes (one per checkpoint stream)
+    final_episodes: int = 500  # final protocol episodes
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        check_int(o, "checkpoints", self.checkpoints, 1, 100_000)
+        check_int(o, "final_episodes", self.final_episodes, 1)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> HeuristicConfig:
+        if not isinstance(data, dict):
+            raise ValueError(f"{cls.__name__}.from_dict: expected a mapping, got {data!r}")
+        reject_unknown(cls.__name__, data, (f.name for f in dataclasses.fields(cls)))
+        return cls(**data)
+
+
+class RandomPolicy:
+    """Uniform actions; run r draws from its own generator, so populations do not mix draws."""
+
+    def __init__(self, env_configs: Sequence[EnvConfig], seeds: Sequence[int]) -> None:
+        self.n_actions = [c.n_actions for c in env_configs]
+        self.rngs = [np.random.default_rng([int(s), 21]) for s in seeds]
+
+    def reset(self, runs: np.ndarray) -> None:
+        self._runs = np.asarray(runs)
+
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        b, n, _ = obs.shape
+        out = np.zeros((b, n), dtype=np.int64)
+        for r in np.unique(self._runs):
+            rows = np.flatnonzero(self._runs == r)
+            out[rows] = self.rngs[r].integers(0, self.n_actions[r], size=(len(rows), n))
+        return out
+
+
+def sweep_lanes(cfg: EnvConfig) -> np.ndarray:
+    """Lane x-positions 2·R_v apart from x = R_v, plus one at m − R_v if the last leaves a gap."""
+    r = cfg.detection_radius
+    if 2 * r >= cfg.width:
+        return np.array([cfg.width / 2])
+    lanes = list(np.arange(r, cfg.width - r + 1e-9, 2 * r))
+    if lanes[-1] + r < cfg.width - 1e-9:
+        lanes.append(cfg.width - r)
+    return np.array(lanes)
+
+
+def turning_radius(cfg: EnvConfig) -> float:
+    """Radius of the tightest circle the agent can fly: chord V_R per smallest non-zero yaw."""
+    turn = min((abs(a) for a in cfg.yaw_actions if a != 0.0), default=math.pi)
+    return cfg.speed / (2 * math.sin(turn / 2))
+
+
+def sweep_plan(cfg: EnvConfig) -> list[np.ndarray]:
+    """Waypoints [W, 2] per agent: its contiguous share of the lanes, up one lane, down the next.
+
+    Lanes end two turning radii from the top and bottom edges, so the turns between lanes
+    stay inside the area while the lane ends still see the corners.
+    """
+    lanes = sweep_lanes(cfg)
+    y_lo = min(2 * turning_radius(cfg), cfg.height / 2)
+    y_hi = max(cfg.height - y_lo, y_lo)
+    shares = np.array_split(lanes, cfg.n_agents)
+    plans = []
+    for i, share in enumerate(shares):
+        if share.size == 0:
+            # More agents than lanes: extra agents re-sweep the lane nearest their share index.
+            share = lanes[[min(i * len(lanes) // cfg.n_agents, len(lanes) - 1)]]
+        points = []
+        for j, x in enumerate(share):
+            ys = (y_lo, y_hi) if j % 2 == 0 else (y_hi, y_lo)
+            points += [(x, ys[0]), (x, ys[1])]
+        plans.append(np.array(points))
+    return plans
+
+
+class SweepPolicy:
+    """Follows each agent's lane waypoints, turning by the yaw action closest to the bearing;
+    at the end of its plan an agent sweeps it back in reverse. Reads pose from the observation
+    (own x/m, y/n, cos φ, sin φ: SPEC §1), so it needs no access to the env."""
+
+    def __init__(self, env_configs: Sequence[EnvConfig]) -> None:
+        self.configs = list(env_configs)
+        self.plans = [sweep_plan(c) for c in self.configs]
+        self.tol = [turning_radius(c) + c.speed for c in self.configs]
+
+    def reset(self, runs: np.ndarray) -> None:
+        self._runs = np.asarray(runs)
+        n = self.configs[0].n_agents
+        self._idx = np.zeros((len(runs), n), dtype=np.int64)
+        self._dir = np.ones((len(runs), n), dtype=np.int64)
+
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        b, n, _ = obs.shape
+        out = np.zeros((b, n), dtype=np.int64)
+        for e in range(b):
+            r = self._runs[e]
+            cfg, plans = self.configs[r], self.plans[r]
+            yaw = np.array(cfg.yaw_actions)
+            for i in range(n):
+                x, y = obs[e, i, 0] * cfg.width, obs[e, i, 1] * cfg.height
+                heading = math.atan2(obs[e, i, 3], obs[e, i, 2])
+                plan = plans[i]
+                wx, wy = plan[self._idx[e, i]]
+                if math.hypot(wx - x, wy - y) < self.tol[r] and len(plan) > 1:
+                    nxt = self._idx[e, i] + self._dir[e, i]
+                    if not 0 <= nxt < len(plan):
+                        self._dir[e, i] *= -1
+                        nxt = self._idx[e, i] + self._dir[e, i]
+                    self._idx[e, i] = nxt
+                    wx, wy = plan[nxt]
+                bearing = math.atan2(wy - y, wx - x)
+                miss = np.angle(np.exp(1j * (bearing - heading - yaw)))
+                out[e, i] = int(np.argmin(np.abs(miss)))
+        return out
+
+
+class Heuristic:
+    """Registry object of "random" / "sweep": evaluation protocols of a fixed policy."""
+
+    def __init__(self, name: str, make_policy: Callable[[list, list], Any]) -> None:
+        self.name = name
+        self.config_cls = HeuristicConfig
+        self.make_policy = make_policy
+
+    def population_key(self, spec) -> tuple:
+        cfg = self.config_cls.from_dict(dict(spec.algo_config))
+        env = spec.env
+        return (self.name, env.n_agents, env.n_targets, env.max_steps, env.n_actions) + (
+            json.dumps(cfg.to_dict(), sort_keys=True),
+        )
+
+    def train(self, specs, device="cpu", progress: Callable[[int], None] | None = None) -> Iterator:
+        """No training: scores the paper and final protocols and yields each RunResult."""
+        from mtsearch.metrics import summarize
+        from mtsearch.protocol import (
+            CHECKPOINT_STREAM,
+            FINAL_STREAM,
+            best_episode,
+            record_trajectory,
+            run_episodes,
+        )
+        from mtsearch.runs import RunResult
+
+        specs = list(specs)
+        if not specs or any(s.algo != self.name for s in specs):
+            fail(self.name, "specs", specs, f"a non-empty list of RunSpec with algo {self.name!r}")
+        if len({self.population_key(s) for s in specs}) != 1:
+            fail(self.name, "specs", [s.name for s in specs], "runs with one population_key")
+        cfg = self.config_cls.from_dict(dict(specs[0].algo_config))
+        configs, seeds = [s.env for s in specs], [int(s.seed) for s in specs]
+        start = time.perf_counter()
+        policy = self.make_policy(configs, seeds)
+        ckpt_parts = [
+            run_episodes(policy, configs, seeds, CHECKPOINT_STREAM + c, 1)
+            for c in range(cfg.checkpoints)
+        ]
+        ckpt_all = {k: np.concatenate([p[k] for p in ckpt_parts], axis=1) for k in ckpt_parts[0]}
+        shared_s = (time.perf_counter() - start) / len(specs)
+        for r, spec in enumerate(specs):
+            t0 = time.perf_counter()
+            one = self.make_policy([spec.env], [seeds[r]])
+            final = run_episodes(one, [spec.env], [seeds[r]], FINAL_STREAM, cfg.final_episodes)
+            final = {k: v[0] for k, v in final.items()}
+            best = best_episode(final)
+            trajectory = record_trajectory(one, spec.env, seeds[r], FINAL_STREAM + best)
+            trajectory["episode"] = np.array(best)
+            ckpt = {k: v[r] for k, v in ckpt_all.items()}
+            curves = {k: v.copy() for k, v in ckpt.items() if k != "success"}
+            ckpt["episode"] = np.arange(cfg.checkpoints, dtype=np.int64)
+            m, omega1 = spec.env.n_targets, spec.env.omega1
+            metrics = {
+                "paper": summarize(ckpt, m, omega1),
+                "final": summarize(final, m, omega1),
+                "train": summarize(curves, m, omega1),
+            }
+            wall = shared_s + time.perf_counter() - t0
+            if progress is not None:
+                progress(1)
+            yield RunResult(
+                spec=spec,
+                metrics=metrics,
+                curves=curves,
+                checkpoints=ckpt,
+                final_episodes=final,
+                trajectory=trajectory,
+                weights={},
+                wall_time_s=wall,
+                episodes_per_s=(cfg.checkpoints + cfg.final_episodes) / wall,
+            )
+
+
+RANDOM = Heuristic("random", lambda configs, seeds: RandomPolicy(configs, seeds))
+SWEEP = Heuristic("sweep", lambda configs, seeds: SweepPolicy(configs))

@@ -1,0 +1,127 @@
+"""PyMARL RNN agent (fc → ReLU → GRUCell(64) → fc) for a population of K runs at once.
+
+Parameters are plain tensors with a leading run axis, so K runs cost one batched matmul per
+layer; each run draws its initial weights from its own generator, so a run starts from the
+same weights whatever population it trains in.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+Params = dict[str, torch.Tensor]
+
+
+def run_generators(seeds: list[int], salt: int) -> list[torch.Generator]:
+    """One CPU generator per run; `salt` separates the agent, mixer, discriminator draws."""
+    gens = []
+    for s in seeds:
+        g = torch.Generator()
+        g.manual_seed((int(s) * 1_000_003 + salt) % (2**63 - 1))
+        gens.append(g)
+    return gens
+
+
+def init_linear(
+    params: Params,
+    name: str,
+    gens: list[torch.Generator],
+    fan_in: int,
+    fan_out: int,
+    device: torch.device | str,
+) -> None:
+    """torch.nn.Linear's init U(±1/√fan_in), per run: weight [K, in, out], bias [K, 1, out]."""
+    bound = 1.0 / math.sqrt(fan_in)
+    w = torch.stack([torch.rand(fan_in, fan_out, generator=g) for g in gens])
+    b = torch.stack([torch.rand(1, fan_out, generator=g) for g in gens])
+    params[name + ".w"] = ((w * 2 - 1) * bound).to(device).requires_grad_()
+    params[name + ".b"] = ((b * 2 - 1) * bound).to(device).requires_grad_()
+
+
+def linear(p: Params, name: str, x: torch.Tensor) -> torch.Tensor:
+    """x [K, ..., in] → [K, ..., out] with run k's weights."""
+    w, b = p[name + ".w"], p[name + ".b"]
+    if x.dim() == 3:
+        return torch.baddbmm(b, x, w)
+    shape = x.shape
+    y = torch.baddbmm(b, x.reshape(shape[0], -1, shape[-1]), w)
+    return y.reshape(*shape[:-1], w.shape[-1])
+
+
+def gru_cell(p: Params, gi: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """torch.nn.GRUCell with the input projection gi = x·W_ih + b_ih precomputed; gates r, z, n."""
+    hd = h.shape[-1]
+    gh = torch.baddbmm(p["rnn_h.b"], h, p["rnn_h.w"])
+    rz = torch.sigmoid(gi[..., : 2 * hd] + gh[..., : 2 * hd])
+    r, z = rz[..., :hd], rz[..., hd:]
+    n = torch.tanh(gi[..., 2 * hd :] + r * gh[..., 2 * hd :])
+    return n + z * (h - n)
+
+
+class RNNAgent:
+    """Shared agent network; with noise_dim > 0 the output layer is MAVEN's hypernetwork head."""
+
+    def __init__(
+        self, input_dim: int, n_agents: int, n_actions: int, hidden_dim: int, noise_dim: int = 0
+    ) -> None:
+        self.input_dim = input_dim
+        self.n_agents = n_agents
+        self.n_actions = n_actions
+        self.hidden_dim = hidden_dim
+        self.noise_dim = noise_dim
+
+    def init_params(self, seeds: list[int], device: torch.device | str) -> Params:
+        gens = run_generators(seeds, salt=1)
+        hd, p = self.hidden_dim, {}
+        init_linear(p, "fc1", gens, self.input_dim, hd, device)
+        # GRUCell init: every weight and bias U(±1/√hidden), and both projections have fan_in hd.
+        init_linear(p, "rnn_in", gens, hd, 3 * hd, device)
+        init_linear(p, "rnn_h", gens, hd, 3 * hd, device)
+        if self.noise_dim:
+            # MAVEN hyper head: W(z, id) ∈ R^{A×H} from the latent and the agent id.
+            init_linear(
+                p, "hyper", gens, self.noise_dim + self.n_agents, self.n_actions * hd, device
+            )
+        else:
+            init_linear(p, "fc2", gens, hd, self.n_actions, device)
+        return p
+
+    def head_weights(self, p: Params, head_in: torch.Tensor) -> torch.Tensor:
+        """MAVEN: head_in [K, R, noise_dim + N] → per-row output weights [K, R, A, H]."""
+        w = linear(p, "hyper", head_in)
+        return w.reshape(*head_in.shape[:-1], self.n_actions, self.hidden_dim)
+
+    def _out(self, p: Params, h: torch.Tensor, head_w: torch.Tensor | None) -> torch.Tensor:
+        if head_w is None:
+            return linear(p, "fc2", h)
+        return torch.einsum("...rah,...rh->...ra", head_w, h)
+
+    def step(
+        self, p: Params, x: torch.Tensor, h: torch.Tensor, head_w: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step: x [K, R, in], h [K, R, H] → q [K, R, A], new h."""
+        gi = linear(p, "rnn_in", torch.relu(linear(p, "fc1", x)))
+        h = gru_cell(p, gi, h)
+        return self._out(p, h, head_w), h
+
+    def sequence(
+        self, p: Params, x: torch.Tensor, head_w: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Whole episodes: x [K, T, R, in] → q [K, T, R, A], hidden states [K, T, R, H].
+
+        The input projections of all steps are one matmul; only the recurrence loops over t.
+        """
+        k, t_len, r, _ = x.shape
+        gi = linear(p, "rnn_in", torch.relu(linear(p, "fc1", x)))
+        h = x.new_zeros(k, r, self.hidden_dim)
+        hs = []
+        # unbind, not gi[:, t]: the backward of T slices would build T full-size zero tensors.
+        for gi_t in gi.unbind(1):
+            h = gru_cell(p, gi_t, h)
+            hs.append(h)
+        hidden = torch.stack(hs, dim=1)
+        if head_w is None:
+            return linear(p, "fc2", hidden), hidden
+        return torch.einsum("krah,ktrh->ktra", head_w, hidden), hidden

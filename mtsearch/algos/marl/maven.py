@@ -1,0 +1,8 @@
+"""MAVEN (Mahajan et al. 2019): uniform latent z per episode, hypernetwork agent head,
+z-conditioned QMIX mixer, and a discriminator trained with the mutual-information loss."""
+
+from mtsearch.algos.marl.config import MavenConfig
+from mtsearch.algos.marl.learner import QAlgorithm
+from mtsearch.algos.marl.mixers import MavenMixer
+
+ALGORITHM = QAlgorithm("maven", MavenConfig, MavenMixer, noise=True)
