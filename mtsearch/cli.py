@@ -22,7 +22,8 @@ from mtsearch.runs import RunResult, RunSpec, RunStore, RunStoreError
 
 DEFAULT_ALGO = "reinforce-ap"
 CHOICES = {"start": START_MODES, "target_mode": TARGET_MODES}
-CORE_FLAGS = ("algo", "seeds", "runs_dir", "device", "workers", "scheduler")
+CORE_FLAGS = ("algo", "env", "seeds", "runs_dir", "device", "workers", "scheduler")
+ENVS = ("search", "two-step", "matrix-qtran")
 TABLE_METRICS = (
     ("succ", "succ%", "{:.2f}"),
     ("avg_tgt", "avg_tgt", "{:.2f}"),
@@ -83,6 +84,13 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
     )
     train.add_argument(
         "--algo", default=DEFAULT_ALGO, choices=names, help=f"algorithm (default {DEFAULT_ALGO})"
+    )
+    train.add_argument(
+        "--env",
+        default="search",
+        choices=ENVS,
+        help="search: the paper's model (EnvConfig flags below); else a published game "
+        "(algorithms with a `game` setting only)",
     )
     train.add_argument(
         "--seeds", default="0", help='seeds: "3", "0-4", "0,2,5" or a mix like "0-2,7"'
@@ -301,6 +309,12 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     except ValueError as err:
         _config_error(parser, err, "env", CORE_FLAGS)
     algorithm = get_algorithm(args.algo)
+    if args.env != "search":
+        if "game" not in {f.name for f in dataclasses.fields(algorithm.config_cls)}:
+            parser.error(f"argument --env: {args.algo} runs only on 'search'")
+        if algo_kw.get("game", args.env) != args.env:
+            parser.error(f"argument --env: {args.env!r} contradicts --game {algo_kw['game']!r}")
+        algo_kw["game"] = args.env
     env_fields = CORE_FLAGS + tuple(f.name for f in dataclasses.fields(EnvConfig))
     try:
         specs = [RunSpec(args.algo, env, algo_kw, s) for s in seeds]

@@ -251,3 +251,25 @@ def test_real_training_end_to_end_then_skip(tmp_path):
         for key in ("targets_found", "reward", "length"):
             np.testing.assert_array_equal(r.curves[key], by_name[r.spec.name].curves[key])
     assert len(by_name) == 2 and len(list((tmp_path / "pool").glob("*.json"))) == 2
+
+
+def test_env_flag_rejects_games_for_search_only_algorithms(tmp_path, capsys, fake):
+    code, _, err = train(tmp_path, capsys, "--env", "two-step")
+    assert code == 2 and "argument --env: fake runs only on 'search'" in err
+    code, _, err = train(tmp_path, capsys, "--env", "chess")
+    assert code == 2 and "argument --env: invalid choice: 'chess'" in err
+
+
+@pytest.mark.slow
+def test_env_flag_trains_qmix_on_the_two_step_game(tmp_path):
+    argv = [sys.executable, "-m", "mtsearch", "train", "--algo", "qmix", "--env", "two-step"]
+    argv += ["--episodes", "8", "--checkpoints", "2", "--final-episodes", "2"]
+    argv += ["--runs-dir", str(tmp_path)]
+    out = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    (result,) = RunStore(tmp_path).iter_results()
+    assert result.spec.algo_config["game"] == "two-step"
+    bad = subprocess.run(
+        argv + ["--game", "matrix-qtran"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "contradicts --game 'matrix-qtran'" in bad.stderr
