@@ -1,0 +1,157 @@
+"""Evaluation protocols shared by every algorithm (SPEC §3).
+
+A greedy policy plays whole episodes on evaluation streams of the env that training never
+touches: episode j of a run with seed s and protocol stream base S uses env stream key
+(s, S + j), so the numbers do not depend on how episodes are batched or which runs share a
+population. Paper protocol: one episode per checkpoint (stream CHECKPOINT_STREAM + c); final
+protocol: `final_episodes` episodes (stream FINAL_STREAM + j).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+
+from mtsearch.config import EnvConfig
+from mtsearch.validation import check_int, fail
+
+TRAIN_STREAM = 0
+CHECKPOINT_STREAM = 1 << 20
+FINAL_STREAM = 2 << 20
+EPISODE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms", "success")
+DEFAULT_BATCH = 250
+
+
+class GreedyPolicy(Protocol):
+    """What the protocols need from a trained algorithm."""
+
+    def reset(self, runs: np.ndarray) -> None:
+        """Start new episodes in B envs; runs[b] = which of the policy's runs acts in env b."""
+
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """Greedy actions [B, N] (int) for obs [B, N, D]; rows with active[b] False are ignored."""
+
+
+def checkpoint_episodes(episodes: int, checkpoints: int) -> np.ndarray:
+    """Training-episode index of each checkpoint: 0 and every episodes/(checkpoints-1) after."""
+    check_int("protocol", "checkpoints", checkpoints, 2)
+    check_int("protocol", "episodes", episodes, checkpoints - 1)
+    return np.arange(checkpoints, dtype=np.int64) * episodes // (checkpoints - 1)
+
+
+def episode_summary(env, reward: np.ndarray, wall_s: float) -> dict[str, np.ndarray]:
+    """Per-episode values [B] of a finished batch of episodes."""
+    found = np.asarray(env.found)
+    found_step = np.asarray(env.found_step, dtype=np.float64)
+    n_found = found.sum(axis=1)
+    with np.errstate(invalid="ignore"):
+        discovery = np.where(found, found_step, 0.0).sum(axis=1) / n_found
+    b = found.shape[0]
+    return {
+        "targets_found": n_found.astype(np.int64),
+        "reward": np.asarray(reward, dtype=np.float64).copy(),
+        "length": np.asarray(env.t, dtype=np.int64).copy(),
+        "discovery_step": np.where(n_found > 0, discovery, np.nan),
+        "wall_ms": np.full(b, 1000.0 * wall_s / b),
+        "success": n_found == found.shape[1],
+    }
+
+
+def _play(policy: GreedyPolicy, env, runs: np.ndarray) -> dict[str, np.ndarray]:
+    start = time.perf_counter()
+    obs = env.reset()
+    policy.reset(runs)
+    total = np.zeros(len(runs))
+    done = np.asarray(env.done)
+    while not done.all():
+        actions = policy.act(obs, ~done)
+        obs, reward, _, _, _ = env.step(actions)
+        total += reward
+        done = np.asarray(env.done)
+    return episode_summary(env, total, time.perf_counter() - start)
+
+
+def run_episodes(
+    policy: GreedyPolicy,
+    env_configs: Sequence[EnvConfig],
+    seeds: Sequence[int],
+    stream: int,
+    n_episodes: int,
+    batch: int = DEFAULT_BATCH,
+) -> dict[str, np.ndarray]:
+    """Play n_episodes greedy episodes for each of K runs (env_configs[k], seeds[k]).
+
+    Returns EPISODE_KEYS → arrays [K, n_episodes]; episode j of run k uses env stream key
+    (seeds[k], stream + j). One episode per run is played as one batch over the K runs; more
+    are played run by run in batches of `batch` envs.
+    """
+    from mtsearch.env import BatchedSearchEnv
+
+    configs = list(env_configs)
+    seeds = [int(s) for s in seeds]
+    if not configs or len(configs) != len(seeds):
+        fail("run_episodes", "seeds", seeds, f"one seed per env config ({len(configs)})")
+    check_int("run_episodes", "n_episodes", n_episodes, 1)
+    check_int("run_episodes", "batch", batch, 1)
+    k = len(configs)
+    out = {key: np.empty((k, n_episodes)) for key in EPISODE_KEYS}
+    if n_episodes == 1:
+        env = BatchedSearchEnv(configs, seed=seeds, stream=stream)
+        res = _play(policy, env, np.arange(k))
+        for key, v in res.items():
+            out[key][:, 0] = v
+    else:
+        for r in range(k):
+            for j0 in range(0, n_episodes, batch):
+                b = min(batch, n_episodes - j0)
+                env = BatchedSearchEnv(configs[r], num_envs=b, seed=seeds[r], stream=stream + j0)
+                res = _play(policy, env, np.full(b, r))
+                for key, v in res.items():
+                    out[key][r, j0 : j0 + b] = v
+    for key in ("targets_found", "length"):
+        out[key] = out[key].astype(np.int64)
+    out["success"] = out["success"].astype(bool)
+    return out
+
+
+def best_episode(episodes: dict[str, np.ndarray]) -> int:
+    """Index of the best episode of one run: most targets, then highest reward, then first."""
+    order = np.lexsort((-episodes["reward"], -episodes["targets_found"]))
+    return int(order[0])
+
+
+def record_trajectory(
+    policy: GreedyPolicy, env_config: EnvConfig, seed: int, stream: int, run: int = 0
+) -> dict[str, np.ndarray]:
+    """Replay one greedy episode (env stream key (seed, stream)) and keep every step.
+
+    positions [T+1, N, 2] and heading [T+1, N] include the start; actions [T, N], reward [T];
+    targets [M, 2]; found_step [M] (-1 = never found).
+    """
+    from mtsearch.env import BatchedSearchEnv
+
+    env = BatchedSearchEnv(env_config, num_envs=1, seed=int(seed), stream=int(stream))
+    obs = env.reset()
+    policy.reset(np.array([run]))
+    positions = [np.array(env.agent_pos[0])]
+    heading = [np.array(env.heading[0])]
+    actions, rewards = [], []
+    while not env.done[0]:
+        a = np.asarray(policy.act(obs, ~np.asarray(env.done)))
+        obs, reward, _, _, _ = env.step(a)
+        actions.append(a[0].copy())
+        rewards.append(float(reward[0]))
+        positions.append(np.array(env.agent_pos[0]))
+        heading.append(np.array(env.heading[0]))
+    n = env_config.n_agents
+    return {
+        "positions": np.stack(positions),
+        "heading": np.stack(heading),
+        "actions": np.array(actions, dtype=np.int64).reshape(-1, n),
+        "reward": np.array(rewards),
+        "targets": np.array(env.target_pos[0]),
+        "found_step": np.array(env.found_step[0], dtype=np.int64),
+    }
