@@ -24,6 +24,7 @@ from mtsearch.experiments.bands import (
     make_lookup,
     value_checks,
 )
+from mtsearch.experiments.references import reference_check
 from mtsearch.paper import REPO_ROOT, load_paper
 
 RESULTS = Path(os.environ.get("MTSEARCH_RESULTS_DIR") or REPO_ROOT / "results")
@@ -31,8 +32,11 @@ PAPER = load_paper()
 CELLS = load_section_metrics(RESULTS, "paper")
 DEVIATIONS = load_deviations(RESULTS / "deviations.json")
 LOOKUP = make_lookup(CELLS, "paper")
+# Our claim on the heuristic references (issue 6) is banded like the paper's own claims.
 CHECKS = [
-    c for c in value_checks(PAPER, LOOKUP) + claim_checks(PAPER, LOOKUP) if c.kind != "trajectory"
+    c
+    for c in value_checks(PAPER, LOOKUP) + claim_checks(PAPER, LOOKUP) + [reference_check(LOOKUP)]
+    if c.kind != "trajectory"
 ]
 
 

@@ -19,6 +19,8 @@ from mtsearch.runs import RunSpec
 from mtsearch.validation import check_choice, check_int
 
 SECTIONS = ("5.2.1", "5.2.2", "5.2.3", "5.3", "5.4")
+SENSITIVITY = "sensitivity"  # issue 6: Table 3 under alternative readings; grid in sensitivity.py
+RUNNABLE = (*SECTIONS, SENSITIVITY)  # what `reproduce --section` accepts besides "all"
 PROFILES = ("paper", "quick")
 REINFORCE = "reinforce-ap"
 OMEGA2_VALUES = (0.80, 0.85, 0.90, 0.95, 1.00)
@@ -30,6 +32,7 @@ NOTEBOOKS = {
     "5.2.3": "05_2_3_targets.ipynb",
     "5.3": "05_3_trajectories.ipynb",
     "5.4": "05_4_baselines.ipynb",
+    SENSITIVITY: "05_sensitivity.ipynb",
 }
 
 
@@ -72,13 +75,13 @@ def get_profile(name: str) -> Profile:
 
 
 def check_section(section: str) -> None:
-    check_choice("reproduce", "section", section, (*SECTIONS, "all"))
+    check_choice("reproduce", "section", section, (*RUNNABLE, "all"))
 
 
 def sections_of(section: str) -> tuple[str, ...]:
-    """'all' or one section id, checked."""
+    """'all' (every paper section, then the sensitivity runs) or one section id, checked."""
     check_section(section)
-    return SECTIONS if section == "all" else (section,)
+    return RUNNABLE if section == "all" else (section,)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from mtsearch.experiments import references
 from mtsearch.experiments.bands import (
     CANNOT_JUDGE,
     DEVIATION_FIELDS,
@@ -16,7 +17,12 @@ from mtsearch.experiments.bands import (
     load_deviations,
 )
 from mtsearch.experiments.grids import SECTIONS, get_profile
-from mtsearch.experiments.tables import section_markdown, verdict_counts
+from mtsearch.experiments.sensitivity import (
+    load_sensitivity,
+    sensitivity_markdown,
+    sensitivity_summary,
+)
+from mtsearch.experiments.tables import MARK, claims_markdown, section_markdown, verdict_counts
 from mtsearch.paper import Paper, load_paper
 
 TITLES = {
@@ -27,6 +33,55 @@ TITLES = {
     "5.4": "§5.4 other algorithms (Table 5, Figs 15–16)",
 }
 RANK_METRICS = ("succ", "rate_tgt", "avg_tgt")
+# The claims issue 6 lists, each by the checks (paper.json claim ids) that decide it.
+ISSUE_CLAIMS = (
+    (
+        "adding λ beats ω₂ = 1 (§5.2.1)",
+        "5.2.1",
+        (
+            "5.2.1-lambda-beats-original-centralized",
+            "5.2.1-lambda-more-targets-centralized",
+            "5.2.1-lambda-more-targets-distributed",
+        ),
+    ),
+    (
+        "ω₂ = 0.90 best centralized",
+        "5.2.1",
+        ("5.2.1-best-centralized-succ", "5.2.1-best-centralized-jstar"),
+    ),
+    (
+        "ω₂ = 0.95 best distributed",
+        "5.2.1",
+        (
+            "5.2.1-best-distributed-succ",
+            "5.2.1-best-distributed-avg-tgt",
+            "5.2.1-best-distributed-jstar",
+        ),
+    ),
+    (
+        "multiple agents beat one for many targets (§5.2.2)",
+        "5.2.2",
+        ("5.2.2-multi-beat-single-avg-tgt", "5.2.2-multi-beat-single-succ"),
+    ),
+    (
+        "success and target rate grow with N_T up to 15 (§5.2.3)",
+        "5.2.3",
+        (
+            "5.2.3-best-at-15-succ-3",
+            "5.2.3-best-at-15-succ-5",
+            "5.2.3-best-at-15-rate-3",
+            "5.2.3-best-at-15-rate-5",
+        ),
+    ),
+    (
+        "improved REINFORCE first in Table 5 on succ and rate_tgt",
+        "5.4",
+        ("5.4-ranking-succ", "5.4-reinforce-first-rate"),
+    ),
+    ("QMIX second in Table 5", "5.4", ("5.4-qmix-second-succ", "5.4-qmix-second-rate")),
+    ("MAVEN last in Table 5", "5.4", ("5.4-maven-last-avg-tgt",)),
+    ("the heuristic sweep (and random) against all of them", "5.4", (references.CLAIM_ID,)),
+)
 
 
 def load_sections(results_dir: Path, profile: str) -> dict[str, dict[str, Any]]:
@@ -65,6 +120,46 @@ def _heuristics(cells: Sequence[Mapping[str, Any]]) -> str:
         ]
         lines.append(f"- {metric} (paper protocol, ours): {order}; " + "; ".join(where))
     return "\n".join(lines)
+
+
+def _unrun_claims(section: str, paper: Paper) -> str:
+    """Every claim of a section that was not run, each 'cannot be judged' with the reason."""
+    reason = f"no runs of §{section} under this profile"
+    rows = [
+        {"id": c.id, "kind": c.kind, "verdict": CANNOT_JUDGE, "detail": reason}
+        for c in paper.claims_of(section)
+    ]
+    if section == "5.4":
+        ref = {"id": references.CLAIM_ID, "kind": "greater", "verdict": CANNOT_JUDGE}
+        rows.append({**ref, "detail": reason})
+    return claims_markdown(rows, paper) if rows else ""
+
+
+def _combined(verdicts: Sequence[str]) -> str:
+    if NOT_REPRODUCED in verdicts:
+        return NOT_REPRODUCED
+    if not verdicts or CANNOT_JUDGE in verdicts:
+        return CANNOT_JUDGE
+    return REPRODUCED
+
+
+def issue_claims_markdown(checks: Sequence[Mapping[str, Any]], sections: Mapping[str, Any]) -> str:
+    """One line per claim issue 6 names: the checks behind it and their combined verdict."""
+    by_id = {c["id"]: c for c in checks}
+    rows = []
+    for text, section, ids in ISSUE_CLAIMS:
+        got = [by_id[i] for i in ids if i in by_id]
+        if section not in sections:
+            verdict, why = CANNOT_JUDGE, f"§{section} not run under this profile"
+        else:
+            verdict = _combined([c["verdict"] for c in got])
+            missing = [i for i in ids if i not in by_id]
+            why = f"checks missing: {', '.join(missing)}" if missing else ""
+        parts = [f"{i}: {by_id[i]['verdict']}" if i in by_id else i for i in ids]
+        detail = "; ".join(parts) + (f" ({why})" if why else "")
+        rows.append(f"| {text} | {MARK[verdict]} | {detail} |")
+    head = ["| issue 6 claim | verdict | checks (see the sections below) |", "|---|---|---|"]
+    return "\n".join(head + rows)
 
 
 def _count_row(name: str, c: Mapping[str, int], status: str) -> str:
@@ -121,11 +216,16 @@ def build_report(
             lines.append(f"| {sec} | – | – | – | not run under this profile: cannot be judged |")
     lines.append(_count_row("all", counts, ""))
     lines.append("")
+    sens = load_sensitivity(results_dir, profile)
+    lines += ["## The claims of issue 6", "", issue_claims_markdown(all_checks, sections), ""]
+    lines += [sensitivity_summary(sens), ""]
     for sec in SECTIONS:
         lines += [f"## {TITLES[sec]}", ""]
         if sec not in sections:
             lines += [
                 "Not run under this profile: every claim of this section cannot be judged yet.",
+                "",
+                _unrun_claims(sec, paper),
                 "",
             ]
             continue
@@ -139,7 +239,10 @@ def build_report(
         lines.append(section_markdown(sec, data["cells"], checks, paper))
         if sec == "5.4":
             lines += [
-                "**How the heuristic references compare**",
+                "**How the heuristic references compare with every learner** "
+                f"(claim {references.CLAIM_ID}; Δ = reference − learner, paper protocol)",
+                "",
+                references.comparison_markdown(data["cells"]),
                 "",
                 _heuristics(data["cells"]),
                 "",
@@ -160,6 +263,8 @@ def build_report(
                         "",
                     ]
             lines.append("")
+    lines += ["## Sensitivity to the readings of SPEC §1–3 (Table 3)", ""]
+    lines.append(sensitivity_markdown(sens))
     lines += ["## Recorded deviations", ""]
     if deviations:
         lines.append("| claim | paper | ours | CI | reason | evidence |")
@@ -203,4 +308,8 @@ def summary_rows(
                 rows.append([sec, c["id"], f"{c['paper']:g}", ours_s, c["verdict"]])
             else:
                 rows.append([sec, c["id"], "claim", "", c["verdict"]])
+    sens = load_sensitivity(Path(results_dir), profile)
+    if sens is not None:
+        state = "shift reported" if sens["full"]["shifts"] else "full budget not run"
+        rows.append(["sensitivity", "selected readings", "", ", ".join(sens["selected"]), state])
     return rows

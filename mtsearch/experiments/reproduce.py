@@ -13,17 +13,21 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mtsearch.experiments import sensitivity
 from mtsearch.experiments.executor import check_scheduler, run_specs, scheduler_address
 from mtsearch.experiments.grids import (
     NOTEBOOKS,
     PROFILES,
+    RUNNABLE,
     SECTIONS,
+    SENSITIVITY,
     get_profile,
     profile_specs,
     section_cells,
     sections_of,
     unique_specs,
 )
+from mtsearch.experiments.readme import write_readme_results
 from mtsearch.experiments.report import summary_rows, write_report
 from mtsearch.experiments.section import default_results_dir
 from mtsearch.paper import REPO_ROOT
@@ -70,7 +74,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--profile", choices=PROFILES, default="paper", help="budget (default paper)"
     )
     parser.add_argument(
-        "--section", choices=(*SECTIONS, "all"), default="all", help="one paper section or all"
+        "--section",
+        choices=(*RUNNABLE, "all"),
+        default="all",
+        help="one paper section, sensitivity (Table 3 under other SPEC readings), or all",
     )
     parser.add_argument(
         "--workers", type=_positive_int, default=os.cpu_count() or 1, help="local processes"
@@ -149,7 +156,12 @@ def main(args: argparse.Namespace) -> int:
     results_dir = Path(args.results_dir or default_results_dir(args.profile)).resolve()
     store = RunStore(results_dir / "runs")
     address = scheduler_address(args.scheduler)
-    missing = [s for s in profile_specs(profile, sections, args.seeds) if not store.has(s)]
+    paper_sections = [s for s in sections if s in SECTIONS]
+    planned = profile_specs(profile, paper_sections, args.seeds)
+    if SENSITIVITY in sections:
+        planned = unique_specs([*planned, *sensitivity.planned_specs(profile, store, args.seeds)])
+    missing = [s for s in planned if not store.has(s)]
+    counted = {s.key for s in missing}
     total = sum(int(s.algo_config.get("episodes", 1)) for s in missing)
     timings_path = results_dir / "timings.json"
     timings = json.loads(timings_path.read_text()) if timings_path.exists() else {}
@@ -160,14 +172,35 @@ def main(args: argparse.Namespace) -> int:
     bar = tqdm(total=total, unit="ep", desc="training", dynamic_ncols=True, smoothing=0.05)
     try:
         for sec in sections:
-            specs = unique_specs(
-                s for c in section_cells(sec, profile, args.seeds) for s in c.specs
-            )
             bar.set_postfix_str(f"§{sec} training")
             t0 = time.perf_counter()
-            trained = run_specs(
-                specs, store, args.workers, args.scheduler, args.device, progress=bar.update
-            )
+            if sec == SENSITIVITY:
+
+                def grow(stage_b):
+                    # Stage (b) is known only once stage (a) is stored: extend the bar then.
+                    new = [s for s in stage_b if s.key not in counted and not store.has(s)]
+                    counted.update(s.key for s in new)
+                    bar.total += sum(int(s.algo_config.get("episodes", 1)) for s in new)
+                    bar.refresh()
+
+                _, trained = sensitivity.train_sensitivity(
+                    profile,
+                    store,
+                    args.workers,
+                    args.scheduler,
+                    args.device,
+                    bar.update,
+                    args.seeds,
+                    on_selected=grow,
+                )
+                specs = sensitivity.planned_specs(profile, store, args.seeds)
+            else:
+                specs = unique_specs(
+                    s for c in section_cells(sec, profile, args.seeds) for s in c.specs
+                )
+                trained = run_specs(
+                    specs, store, args.workers, args.scheduler, args.device, progress=bar.update
+                )
             t1 = time.perf_counter()
             bar.set_postfix_str(f"§{sec} notebook")
             execute_notebook(
@@ -199,7 +232,18 @@ def main(args: argparse.Namespace) -> int:
     report = write_report(results_dir, profile.name, timings=timings)
     _print_summary(results_dir, profile.name)
     print(f"report: {report}")
+    if profile.name == "paper":
+        _update_readme(results_dir)
     return 0
+
+
+def _update_readme(results_dir: Path) -> None:
+    """The README table shows the committed results/ only, never another folder's."""
+    if results_dir != (REPO_ROOT / "results").resolve():
+        print(f"README.md not updated: {repo_relative(results_dir)} is not results/")
+        return
+    readme = write_readme_results(REPO_ROOT / "README.md", results_dir)
+    print(f"results table: {repo_relative(readme)}")
 
 
 def _print_summary(results_dir: Path, profile: str) -> None:

@@ -20,6 +20,7 @@ import numpy as np
 from mtsearch.experiments import bands
 from mtsearch.experiments.executor import run_specs
 from mtsearch.experiments.grids import Cell, get_profile, section_cells
+from mtsearch.experiments.references import reference_check
 from mtsearch.metrics import summarize_runs
 from mtsearch.paper import BANDED, REPO_ROOT, Claim, Paper, load_paper, selector_matches
 from mtsearch.runs import RunResult, RunStore
@@ -155,6 +156,8 @@ def section_checks(section: str, cells: Sequence[CellResult], paper: Paper) -> l
             out.append(trajectory_check(claim, cells))
         else:
             out.append(bands.check_claim(claim, lookup))
+    if section == "5.4":
+        out.append(reference_check(lookup))
     return out
 
 
@@ -204,7 +207,12 @@ def write_metrics(res: SectionResult) -> Path:
         "checks": [check_record(c) for c in res.checks],
         "figures": {k: str(p.relative_to(res.out_dir)) for k, p in res.figures.items()},
     }
-    path = res.out_dir / "metrics.json"
+    return write_json(res.out_dir / "metrics.json", body)
+
+
+def write_json(path: Path, body: Any) -> Path:
+    """Atomic JSON write; non-finite floats become null."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(_jsonable(body), indent=1, sort_keys=True) + "\n")
     tmp.replace(path)

@@ -10,6 +10,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from mtsearch.experiments import references
 from mtsearch.experiments.bands import (
     CANNOT_JUDGE,
     NOT_REPRODUCED,
@@ -108,9 +109,17 @@ def claims_markdown(checks: Sequence[Record], paper: Paper, kinds_excluded=("val
     for c in checks:
         if c["kind"] in kinds_excluded:
             continue
-        claim = paper.claim(c["id"])
-        rows.append([c["id"], claim.text, claim.source, MARK[c["verdict"]], c["detail"]])
+        text, source = claim_text(c["id"], paper)
+        rows.append([c["id"], text, source, MARK[c["verdict"]], c["detail"]])
     return _md(["claim", "paper says", "where", "verdict", "ours"], rows)
+
+
+def claim_text(claim_id: str, paper: Paper) -> tuple[str, str]:
+    """(text, source) of a paper claim, or of our reference claim (not in the paper)."""
+    if claim_id == references.CLAIM_ID:
+        return references.CLAIM_TEXT, references.CLAIM_SOURCE
+    claim = paper.claim(claim_id)
+    return claim.text, claim.source
 
 
 def verdict_counts(checks: Sequence[Record]) -> dict[str, int]:

@@ -44,6 +44,10 @@ def test_notebook_runs_under_papermill(section, results_dir):
         o.get("data", {}).get("text/markdown", "") for c in nb.cells for o in c.get("outputs", [])
     )
     data = json.loads((results_dir / section / "metrics.json").read_text())
+    if section == "sensitivity":
+        assert data["budget"]["full"] == {"episodes": 20, "max_steps": 40, "seeds": 2}
+        assert len(data["selected"]) == 2 and "**(b) Full budget**" in shown
+        return
     assert data["profile"] == "quick" and data["budget"] == {"episodes": 20, "max_steps": 40}
     assert set(data["figures"]) >= EXPECTED_FIGURES[section]
     for rel in data["figures"].values():
