@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from mtsearch.algos.partial import PartialStateError
 from mtsearch.config import START_MODES, TARGET_MODES, EnvConfig
 from mtsearch.runs import RunResult, RunSpec, RunStore, RunStoreError
 
@@ -335,12 +336,16 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if todo:
         try:
             _train_specs(algorithm, todo, store, args)
-        except (RunStoreError, TrainError) as err:
+        except (RunStoreError, TrainError, PartialStateError) as err:
             print(f"mtsearch train: error: {err}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:
             kept = sum(store.json_path(s).exists() for s in todo)
-            print(f"\ninterrupted: {kept} of {len(todo)} new runs are stored", file=sys.stderr)
+            print(
+                f"\ninterrupted: {kept} of {len(todo)} new runs are stored; run the same "
+                "command again to resume the others from their last checkpoint",
+                file=sys.stderr,
+            )
             return 130
     results = [store.load(s) for s in specs]
     print(format_table(results))
@@ -382,14 +387,29 @@ class _Progress:
 def _train_specs(algorithm: Any, todo: list[RunSpec], store: RunStore, args) -> None:
     """In process: save each run as its trainer yields it. With workers or a scheduler: the
     pipeline's executor (mtsearch.experiments.executor), which saves each finished task."""
-    from mtsearch.experiments.executor import ExecutorError, run_specs, scheduler_address
+    from mtsearch.algos.partial import discard_partial
+    from mtsearch.experiments.executor import (
+        ExecutorError,
+        partial_dir,
+        resume_options,
+        run_specs,
+        scheduler_address,
+    )
 
     progress = _Progress(sum(_episodes(s) for s in todo))
     try:
         if args.workers == 1 and scheduler_address(args.scheduler) is None:
+            resume = resume_options(algorithm, partial_dir(store))
             for population in _populations(algorithm, todo):
-                for result in algorithm.train(population, device=args.device, progress=progress):
+                results = algorithm.train(
+                    population, device=args.device, progress=progress, **resume
+                )
+                if resume:
+                    # Saved together: a rerun then finds the same population and resumes it.
+                    results = list(results)
+                for result in results:
                     _save(store, result, progress)
+                discard_partial(partial_dir(store), [s.key for s in population])
         else:
             try:
                 run_specs(

@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
+import json
+import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -23,6 +26,13 @@ import numpy as np
 import torch
 from numba import njit
 
+from mtsearch.algos.partial import (
+    CHECKPOINT_EVERY,
+    PartialStateError,
+    load_partial,
+    partial_path,
+    save_partial,
+)
 from mtsearch.algos.policy import (
     PolicyStack,
     build_inputs,
@@ -45,6 +55,8 @@ from mtsearch.protocol import (
 from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
+# Partial files (mtsearch.algos.partial) of this trainer; bump when their contents change.
+PARTIAL_TRAINER, PARTIAL_VERSION = "reinforce-population", 1
 
 
 @dataclass(frozen=True)
@@ -259,8 +271,20 @@ class Reinforce:
             cfg.final_episodes,
         )
 
-    def train(self, specs, device="cpu", progress: Callable[[int], None] | None = None) -> Iterator:
-        """Train the specs (one population) and yield each run's RunResult when final."""
+    def train(
+        self,
+        specs,
+        device="cpu",
+        progress: Callable[[int], None] | None = None,
+        checkpoint_dir: str | os.PathLike[str] | None = None,
+        checkpoint_every: int = CHECKPOINT_EVERY,
+    ) -> Iterator:
+        """Train the specs (one population) and yield each run's RunResult when final.
+
+        With a checkpoint_dir the population's state is saved there every checkpoint_every
+        training episodes and once trained, and a call with the same specs resumes from it;
+        the caller removes it (`partial.discard_partial`) once the results are stored.
+        """
         specs = list(specs)
         if not specs:
             fail(self.name, "specs", specs, "a non-empty list of RunSpec")
@@ -272,14 +296,28 @@ class Reinforce:
                 fail(self.name, "spec.algo", s.algo, repr(self.name))
         configs = [self.config_cls.from_dict(dict(s.algo_config)) for s in specs]
         trainer = PopulationTrainer(
-            [s.env for s in specs], configs, [s.seed for s in specs], check_device(device), progress
+            [s.env for s in specs],
+            configs,
+            [s.seed for s in specs],
+            check_device(device),
+            progress,
+            checkpoint_dir=checkpoint_dir,
+            checkpoint_every=checkpoint_every,
+            members=[s.key for s in specs],
         )
         trainer.train()
         yield from trainer.results(specs)
 
 
 class PopulationTrainer:
-    """Trains K runs (env config, ReinforceConfig, seed) together; see the module docstring."""
+    """Trains K runs (env config, ReinforceConfig, seed) together; see the module docstring.
+
+    With a checkpoint_dir, train() saves the complete state (weights, optimizer, RNG streams,
+    curves, checkpoint-protocol episodes) to the task's partial file after every
+    checkpoint_every training episodes and once trained, and resumes from that file when it
+    exists: the numbers are the same, bit for bit, as without the interruption. `members`
+    names the runs (RunSpec keys; by default a hash of each run's configs and seed).
+    """
 
     def __init__(
         self,
@@ -288,6 +326,9 @@ class PopulationTrainer:
         seeds: list[int],
         device="cpu",
         progress: Callable[[int], None] | None = None,
+        checkpoint_dir: str | os.PathLike[str] | None = None,
+        checkpoint_every: int = CHECKPOINT_EVERY,
+        members: list[str] | None = None,
     ) -> None:
         from mtsearch.env import BatchedSearchEnv, observation_dim
 
@@ -295,6 +336,21 @@ class PopulationTrainer:
         self.seeds = [int(s) for s in seeds]
         self.device = torch.device(device)
         self.progress = progress
+        check_int("PopulationTrainer", "checkpoint_every", checkpoint_every, 1)
+        self.checkpoint_every = checkpoint_every
+        if members is None:
+            members = [
+                _run_identity(e, c, s)
+                for e, c, s in zip(self.env_configs, self.configs, self.seeds, strict=True)
+            ]
+        self.members = [str(m) for m in members]
+        if len(self.members) != len(self.seeds):
+            fail("PopulationTrainer", "members", members, f"{len(self.seeds)} names, one per run")
+        self.partial = None
+        if checkpoint_dir is not None:
+            if len(set(self.members)) != len(self.members):
+                fail("PopulationTrainer", "members", members, "distinct runs to checkpoint")
+            self.partial = partial_path(checkpoint_dir, self.members)
         e0, c0 = self.env_configs[0], self.configs[0]
         self.k = len(self.seeds)
         self.n, self.t_max, self.n_act = e0.n_agents, e0.max_steps, e0.n_actions
@@ -322,10 +378,10 @@ class PopulationTrainer:
             self.n_act,
         )
         self.gamma = np.array([e.gamma for e in self.env_configs])
-        self.curves = {key: np.empty((self.k, self.episodes)) for key in CURVE_KEYS}
+        self.curves = {key: np.zeros((self.k, self.episodes)) for key in CURVE_KEYS}
         self.ckpt_at = checkpoint_episodes(self.episodes, c0.checkpoints)
         self.ckpt = {key: [] for key in CURVE_KEYS + ("success",)}
-        self.grad_norm = np.empty((self.k, self.episodes))
+        self.grad_norm = np.zeros((self.k, self.episodes))
         self.wall_s = 0.0
         # On the CPU: hand BPTT from rollout records; elsewhere: autograd through `sequence`.
         self.fast = self.device.type == "cpu"
@@ -337,18 +393,87 @@ class PopulationTrainer:
 
     def _train(self) -> None:
         start = time.perf_counter()
-        ckpt = 0
-        for ep in range(self.episodes):
+        first, ckpt, before = self._resume()
+        if first and self.progress is not None:
+            self.progress(self.k * first)
+        for ep in range(first, self.episodes):
             while ckpt < len(self.ckpt_at) and self.ckpt_at[ckpt] == ep:
                 self._checkpoint(ckpt)
                 ckpt += 1
             self._episode(ep)
+            if (ep + 1) % self.checkpoint_every == 0 and ep + 1 < self.episodes:
+                self._save(ep + 1, ckpt, before + time.perf_counter() - start)
             if self.progress is not None:
                 self.progress(self.k)
         while ckpt < len(self.ckpt_at):
             self._checkpoint(ckpt)
             ckpt += 1
-        self.wall_s = time.perf_counter() - start
+        self.wall_s = before + time.perf_counter() - start
+        if first < self.episodes:
+            # Trained: a kill during the final protocol (results) then costs no training.
+            self._save(self.episodes, ckpt, self.wall_s)
+
+    def _state(self, ckpt: int) -> dict[str, np.ndarray]:
+        """Everything that carries from one training episode to the next, per run."""
+        state = {f"param.{n}": t.detach().cpu().numpy() for n, t in self.stack.params.items()}
+        for i, sq in enumerate(self.opt.square_avg):
+            state[f"rmsprop.{i}"] = sq.cpu().numpy()
+        state["env.rng"] = self.env.get_rng_state()
+        for name, arr in self.selector.get_rng_state().items():
+            state[f"selector.{name}"] = arr
+        for key, v in self.curves.items():
+            state[f"curve.{key}"] = v
+        state["curve.grad_norm"] = self.grad_norm
+        for key, cols in self.ckpt.items():
+            arr = np.zeros((self.k, len(self.ckpt_at)), dtype=self._typed(key, np.zeros(0)).dtype)
+            for c, col in enumerate(cols[:ckpt]):
+                arr[:, c] = col
+            state[f"checkpoint.{key}"] = arr
+        return state
+
+    def _save(self, next_episode: int, ckpt: int, wall_s: float) -> None:
+        if self.partial is None:
+            return
+        meta = {"episode": next_episode, "checkpoints_done": ckpt, "wall_s": wall_s}
+        save_partial(
+            self.partial, PARTIAL_TRAINER, PARTIAL_VERSION, self.members, meta, self._state(ckpt)
+        )
+
+    def _resume(self) -> tuple[int, int, float]:
+        """(first training episode, checkpoints done, wall seconds so far) from the partial
+        file, its state restored; (0, 0, 0.0) without one."""
+        if self.partial is None:
+            return 0, 0, 0.0
+        loaded = load_partial(
+            self.partial, PARTIAL_TRAINER, PARTIAL_VERSION, self.members, self._state(0)
+        )
+        if loaded is None:
+            return 0, 0, 0.0
+        meta, state = loaded
+        first, ckpt, wall = meta.get("episode"), meta.get("checkpoints_done"), meta.get("wall_s")
+        due = np.searchsorted(self.ckpt_at, first, side="left") if isinstance(first, int) else -1
+        if not (
+            isinstance(first, int)
+            and 0 < first <= self.episodes
+            and ckpt == (len(self.ckpt_at) if first == self.episodes else due)
+            and isinstance(wall, float)
+        ):
+            raise PartialStateError(f"{self.partial}: inconsistent progress fields {meta!r}")
+        with torch.no_grad():
+            for n, t in self.stack.params.items():
+                t.copy_(torch.from_numpy(state[f"param.{n}"]))
+            for i, sq in enumerate(self.opt.square_avg):
+                sq.copy_(torch.from_numpy(state[f"rmsprop.{i}"]))
+        self.env.set_rng_state(state["env.rng"])
+        self.selector.set_rng_state(
+            {"states": state["selector.states"], "actions": state["selector.actions"]}
+        )
+        for key in self.curves:
+            self.curves[key][...] = state[f"curve.{key}"]
+        self.grad_norm[...] = state["curve.grad_norm"]
+        for key in self.ckpt:
+            self.ckpt[key] = [state[f"checkpoint.{key}"][:, c].copy() for c in range(ckpt)]
+        return first, ckpt, wall
 
     def _checkpoint(self, c: int) -> None:
         res = run_episodes(
@@ -466,6 +591,13 @@ class PopulationTrainer:
         if key == "success":
             return values.astype(bool)
         return values.astype(np.float64)
+
+
+def _run_identity(env_config: EnvConfig, config: ReinforceConfig, seed: int) -> str:
+    text = json.dumps(
+        {"env": env_config.to_dict(), "algo": config.to_dict(), "seed": seed}, sort_keys=True
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
 REINFORCE_AP = Reinforce("reinforce-ap", ReinforceConfig)

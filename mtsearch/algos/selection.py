@@ -95,6 +95,20 @@ class Selector:
         self.alpha.fill(1.0)
         self.beta.fill(1.0)
 
+    def get_rng_state(self) -> dict[str, np.ndarray]:
+        """What carries over between episodes: the RNG streams [B, 4] and the last actions
+        [B, N] (kept in rows that go inactive), for a trainer to save and resume."""
+        return {"states": self.states.copy(), "actions": self.actions.copy()}
+
+    def set_rng_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore what get_rng_state returned (of a Selector of the same shape)."""
+        for name, dtype in (("states", np.uint64), ("actions", np.int64)):
+            mine = getattr(self, name)
+            arr = np.asarray(state.get(name) if isinstance(state, dict) else None)
+            if arr.shape != mine.shape or arr.dtype != dtype:
+                fail("Selector", f"set_rng_state.{name}", arr, f"a {dtype.__name__}{mine.shape}")
+            mine[...] = arr
+
     def __call__(self, h: np.ndarray, eps: np.ndarray, active: np.ndarray) -> np.ndarray:
         select_actions(
             np.ascontiguousarray(h, dtype=np.float64),

@@ -3,18 +3,25 @@
 A task is one population (runs an algorithm may train in one batched computation, see
 `population_key`), split so every worker gets work. Workers only compute and return their
 RunResults; the driver alone writes the run store, so a killed job leaves only whole runs.
+Trainers that can (their train() takes checkpoint_dir) also save each task's state under
+<store root>/partial every few hundred episodes, so a rerun resumes a killed task; the driver
+removes that file once the task's runs are stored.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import multiprocessing
 import os
 import queue as queue_mod
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
 from typing import Any
 
+from mtsearch.algos.partial import CHECKPOINT_EVERY, PARTIAL_DIR, discard_partial
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.runs import RunResult, RunSpec, RunStore
 from mtsearch.validation import check_int, fail
@@ -32,11 +39,32 @@ class ExecutorError(RuntimeError):
 
 
 def train_population(
-    specs: Sequence[RunSpec], device: str = "cpu", progress: Callable[[int], None] | None = None
+    specs: Sequence[RunSpec],
+    device: str = "cpu",
+    progress: Callable[[int], None] | None = None,
+    checkpoint_dir: str | None = None,
+    checkpoint_every: int = CHECKPOINT_EVERY,
 ) -> Iterator[RunResult]:
-    """The registry's trainer for one population (all specs of one algorithm)."""
+    """The registry's trainer for one population (all specs of one algorithm); checkpoint_dir
+    reaches only algorithms that can resume (the others train from scratch as always)."""
     algo = get_algorithm(specs[0].algo)
-    yield from algo.train(list(specs), device=device, progress=progress)
+    kwargs = resume_options(algo, checkpoint_dir, checkpoint_every)
+    yield from algo.train(list(specs), device=device, progress=progress, **kwargs)
+
+
+def partial_dir(store: RunStore) -> str:
+    """Where tasks of this store keep their partial state (absolute: workers may chdir)."""
+    return str(Path(store.root).absolute() / PARTIAL_DIR)
+
+
+def resume_options(
+    algorithm: Any, checkpoint_dir: str | None, checkpoint_every: int = CHECKPOINT_EVERY
+) -> dict[str, Any]:
+    """train() keyword arguments for checkpoints, if the algorithm supports them."""
+    params = inspect.signature(algorithm.train).parameters
+    if checkpoint_dir is None or "checkpoint_dir" not in params:
+        return {}
+    return {"checkpoint_dir": checkpoint_dir, "checkpoint_every": checkpoint_every}
 
 
 def population_of(spec: RunSpec) -> tuple:
@@ -129,6 +157,8 @@ def run_specs(
             todo.append(s)
     if not todo:
         return []
+    if trainer is train_population:
+        trainer = functools.partial(train_population, checkpoint_dir=partial_dir(store))
     address = scheduler_address(scheduler)
     if address is not None:
         failures = _run_dask(todo, store, address, device, progress, trainer)
@@ -152,6 +182,7 @@ def _save(store: RunStore, task: Sequence[RunSpec], results: Sequence[RunResult]
         )
     for r in results:
         store.save(r)
+    discard_partial(partial_dir(store), [s.key for s in task])
 
 
 def _episodes(task: Sequence[RunSpec]) -> int:

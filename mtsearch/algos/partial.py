@@ -1,0 +1,112 @@
+"""Partial-task files: a population's trainer state at its last checkpoint, so a killed task
+resumes where it was instead of starting over.
+
+A task (the runs one trainer call trains together) is named by a hash of its members' sorted
+identities (RunSpec keys), so any later call with the same members finds its file. Every array
+of a partial file is per run (leading axis = the task's runs, in the order of the `members`
+list stored with it); loading reorders them to the caller's member order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mtsearch.runs import _atomic_write
+
+PARTIAL_DIR = "partial"  # under a run store's root
+CHECKPOINT_EVERY = 250  # training episodes between writes (≈ 1.5 min for 25 paper-scale runs)
+_META = "__meta__"
+
+
+class PartialStateError(ValueError):
+    """A partial file that is corrupt or belongs to other runs or another trainer version."""
+
+
+def task_id(members: Sequence[str]) -> str:
+    """Name of the task with these member identities (order does not matter)."""
+    text = "\n".join(sorted(str(m) for m in members))
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def partial_path(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> Path:
+    return Path(checkpoint_dir) / f"{task_id(members)}.npz"
+
+
+def discard_partial(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> None:
+    """Remove a task's partial file (once its results are safe elsewhere); none is fine."""
+    partial_path(checkpoint_dir, members).unlink(missing_ok=True)
+
+
+def save_partial(
+    path: Path,
+    trainer: str,
+    version: int,
+    members: Sequence[str],
+    meta: dict[str, Any],
+    arrays: dict[str, np.ndarray],
+) -> None:
+    """Write the state atomically (temp file in the same folder, fsync, rename)."""
+    header = {"trainer": trainer, "version": version, "members": list(members), **meta}
+    buf = io.BytesIO()
+    np.savez(buf, **{_META: np.array(json.dumps(header, sort_keys=True))}, **arrays)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_write(path, buf.getvalue())
+
+
+def load_partial(
+    path: Path,
+    trainer: str,
+    version: int,
+    members: Sequence[str],
+    template: dict[str, np.ndarray],
+) -> tuple[dict[str, Any], dict[str, np.ndarray]] | None:
+    """(meta, arrays) of the partial file at `path`, rows in `members` order; None if there is
+    none. Arrays must match `template` in names, shapes and dtypes. Anything else raises
+    PartialStateError naming the file (it is never silently trained over)."""
+    if not path.exists():
+        return None
+
+    def bad(why: str) -> PartialStateError:
+        return PartialStateError(
+            f"{path}: {why}; this partial file cannot resume the task (remove it to start the "
+            "task over)"
+        )
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            header = json.loads(str(data[_META][()]))
+            arrays = {name: data[name] for name in data.files if name != _META}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        raise bad(f"corrupt or not a partial file ({type(err).__name__}: {err})") from err
+    if not isinstance(header, dict):
+        raise bad("corrupt header")
+    if header.get("trainer") != trainer or header.get("version") != version:
+        raise bad(
+            f"written by trainer {header.get('trainer')!r} version {header.get('version')!r}, "
+            f"expected {trainer!r} version {version}"
+        )
+    stored = header.get("members")
+    if not isinstance(stored, list) or sorted(stored) != sorted(members):
+        raise bad(f"its runs {stored!r} are not this task's runs {sorted(members)!r}")
+    rows = np.array([stored.index(m) for m in members], dtype=np.int64)
+    if set(arrays) != set(template):
+        raise bad(f"holds arrays {sorted(arrays)}, expected {sorted(template)}")
+    for name, want in template.items():
+        got = arrays[name]
+        if got.shape != want.shape or got.dtype != want.dtype:
+            raise bad(
+                f"array {name!r} is {got.dtype}{list(got.shape)}, "
+                f"expected {want.dtype}{list(want.shape)}"
+            )
+        arrays[name] = np.ascontiguousarray(got[rows])
+    meta = {k: v for k, v in header.items() if k not in ("trainer", "version", "members")}
+    return meta, arrays
