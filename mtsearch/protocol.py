@@ -155,3 +155,18 @@ def record_trajectory(
         "targets": np.array(env.target_pos[0]),
         "found_step": np.array(env.found_step[0], dtype=np.int64),
     }
+
+
+def best_trajectory(policy, env_config, seed: int, final: dict[str, np.ndarray]) -> dict:
+    """The recorded replay of a run's best final-protocol episode, for trajectory figures."""
+    best = best_episode(final)
+    trajectory = record_trajectory(policy, env_config, seed, FINAL_STREAM + best)
+    trajectory["episode"] = np.array(best)
+    return trajectory
+
+
+def final_protocol(policy, env_config, seed: int, n_episodes: int) -> tuple[dict, dict]:
+    """One run's final protocol: its greedy episodes and the replay of the best one."""
+    final = run_episodes(policy, [env_config], [seed], FINAL_STREAM, n_episodes)
+    final = {key: v[0] for key, v in final.items()}
+    return final, best_trajectory(policy, env_config, seed, final)

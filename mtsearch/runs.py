@@ -138,6 +138,55 @@ class RunResult:
     code_version: dict[str, Any] = field(default_factory=code_version)
 
 
+def typed_episodes(episodes: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Episode arrays in their stored dtypes: counts int64, success bool, the rest float64."""
+    out = {}
+    for key, values in episodes.items():
+        if key in ("targets_found", "length", "episode"):
+            out[key] = np.asarray(values).astype(np.int64)
+        elif key == "success":
+            out[key] = np.asarray(values).astype(bool)
+        else:
+            out[key] = np.asarray(values).astype(np.float64)
+    return out
+
+
+def build_result(
+    spec: RunSpec,
+    *,
+    curves: Mapping[str, np.ndarray],
+    checkpoints: Mapping[str, np.ndarray],
+    final_episodes: Mapping[str, np.ndarray],
+    trajectory: Mapping[str, np.ndarray],
+    weights: Mapping[str, np.ndarray],
+    wall_time_s: float,
+    episodes: int,
+    n_targets: int | None = None,
+) -> RunResult:
+    """A RunResult whose paper / final / train metrics come from its own episode arrays."""
+    from mtsearch.metrics import summarize
+
+    n = spec.env.n_targets if n_targets is None else n_targets
+    curves, checkpoints = typed_episodes(curves), typed_episodes(checkpoints)
+    final_episodes = typed_episodes(final_episodes)
+    omega1 = spec.env.omega1
+    return RunResult(
+        spec=spec,
+        metrics={
+            "paper": summarize(checkpoints, n, omega1),
+            "final": summarize(final_episodes, n, omega1),
+            "train": summarize(curves, n, omega1),
+        },
+        curves=curves,
+        checkpoints=checkpoints,
+        final_episodes=final_episodes,
+        trajectory=dict(trajectory),
+        weights=dict(weights),
+        wall_time_s=wall_time_s,
+        episodes_per_s=episodes / wall_time_s if wall_time_s > 0 else 0.0,
+    )
+
+
 class RunStore:
     """Folder of finished runs, one json + npz pair per run, named by `RunSpec.name`."""
 

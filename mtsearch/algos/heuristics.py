@@ -160,15 +160,8 @@ class Heuristic:
 
     def train(self, specs, device="cpu", progress: Callable[[int], None] | None = None) -> Iterator:
         """No training: scores the paper and final protocols and yields each RunResult."""
-        from mtsearch.metrics import summarize
-        from mtsearch.protocol import (
-            CHECKPOINT_STREAM,
-            FINAL_STREAM,
-            best_episode,
-            record_trajectory,
-            run_episodes,
-        )
-        from mtsearch.runs import RunResult
+        from mtsearch.protocol import CHECKPOINT_STREAM, final_protocol, run_episodes
+        from mtsearch.runs import build_result
 
         specs = list(specs)
         if not specs or any(s.algo != self.name for s in specs):
@@ -188,33 +181,22 @@ class Heuristic:
         for r, spec in enumerate(specs):
             t0 = time.perf_counter()
             one = self.make_policy([spec.env], [seeds[r]])
-            final = run_episodes(one, [spec.env], [seeds[r]], FINAL_STREAM, cfg.final_episodes)
-            final = {k: v[0] for k, v in final.items()}
-            best = best_episode(final)
-            trajectory = record_trajectory(one, spec.env, seeds[r], FINAL_STREAM + best)
-            trajectory["episode"] = np.array(best)
+            final, trajectory = final_protocol(one, spec.env, seeds[r], cfg.final_episodes)
             ckpt = {k: v[r] for k, v in ckpt_all.items()}
             curves = {k: v.copy() for k, v in ckpt.items() if k != "success"}
             ckpt["episode"] = np.arange(cfg.checkpoints, dtype=np.int64)
-            m, omega1 = spec.env.n_targets, spec.env.omega1
-            metrics = {
-                "paper": summarize(ckpt, m, omega1),
-                "final": summarize(final, m, omega1),
-                "train": summarize(curves, m, omega1),
-            }
             wall = shared_s + time.perf_counter() - t0
             if progress is not None:
                 progress(1)
-            yield RunResult(
-                spec=spec,
-                metrics=metrics,
+            yield build_result(
+                spec,
                 curves=curves,
                 checkpoints=ckpt,
                 final_episodes=final,
                 trajectory=trajectory,
                 weights={},
                 wall_time_s=wall,
-                episodes_per_s=(cfg.checkpoints + cfg.final_episodes) / wall,
+                episodes=cfg.checkpoints + cfg.final_episodes,
             )
 
 

@@ -44,14 +44,13 @@ from mtsearch.algos.selection import SELECTIONS, Selector
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import (
     CHECKPOINT_STREAM,
-    FINAL_STREAM,
     TRAIN_STREAM,
-    best_episode,
     checkpoint_episodes,
     episode_summary,
-    record_trajectory,
+    final_protocol,
     run_episodes,
 )
+from mtsearch.runs import build_result, typed_episodes
 from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
@@ -425,7 +424,7 @@ class PopulationTrainer:
             state[f"curve.{key}"] = v
         state["curve.grad_norm"] = self.grad_norm
         for key, cols in self.ckpt.items():
-            arr = np.zeros((self.k, len(self.ckpt_at)), dtype=self._typed(key, np.zeros(0)).dtype)
+            arr = typed_episodes({key: np.zeros((self.k, len(self.ckpt_at)))})[key]
             for c, col in enumerate(cols[:ckpt]):
                 arr[:, c] = col
             state[f"checkpoint.{key}"] = arr
@@ -549,48 +548,26 @@ class PopulationTrainer:
                 yield self._result(r, spec, checkpoints)
 
     def _result(self, r: int, spec, checkpoints: dict[str, np.ndarray]):
-        from mtsearch.metrics import summarize
-        from mtsearch.runs import RunResult
-
         start = time.perf_counter()
         env_cfg, cfg = self.env_configs[r], self.configs[r]
         policy = StackGreedyPolicy(self.stack.select([r]))
-        final = run_episodes(policy, [env_cfg], [self.seeds[r]], FINAL_STREAM, cfg.final_episodes)
-        final = {key: v[0] for key, v in final.items()}
-        best = best_episode(final)
-        trajectory = record_trajectory(policy, env_cfg, self.seeds[r], FINAL_STREAM + best)
-        trajectory["episode"] = np.array(best)
-        curves = {key: self._typed(key, v[r]) for key, v in self.curves.items()}
+        final, trajectory = final_protocol(policy, env_cfg, self.seeds[r], cfg.final_episodes)
+        curves = {key: v[r] for key, v in self.curves.items()}
         curves["grad_norm"] = self.grad_norm[r].copy()
-        ckpt = {key: self._typed(key, v[r]) for key, v in checkpoints.items()}
+        ckpt = {key: v[r] for key, v in checkpoints.items()}
         ckpt["episode"] = self.ckpt_at.copy()
-        m = env_cfg.n_targets
-        metrics = {
-            "paper": summarize(ckpt, m, env_cfg.omega1),
-            "final": summarize(final, m, env_cfg.omega1),
-            "train": summarize(curves, m, env_cfg.omega1),
-        }
         # A population's training time is shared evenly between its runs.
         wall = self.wall_s / self.k + (time.perf_counter() - start)
-        return RunResult(
-            spec=spec,
-            metrics=metrics,
+        return build_result(
+            spec,
             curves=curves,
             checkpoints=ckpt,
             final_episodes=final,
             trajectory=trajectory,
             weights=self.stack.run_weights(r),
             wall_time_s=wall,
-            episodes_per_s=self.episodes / wall,
+            episodes=self.episodes,
         )
-
-    @staticmethod
-    def _typed(key: str, values: np.ndarray) -> np.ndarray:
-        if key in ("targets_found", "length"):
-            return values.astype(np.int64)
-        if key == "success":
-            return values.astype(bool)
-        return values.astype(np.float64)
 
 
 def _run_identity(env_config: EnvConfig, config: ReinforceConfig, seed: int) -> str:

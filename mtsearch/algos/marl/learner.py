@@ -363,9 +363,8 @@ class QTrainer:
             self.ckpt.setdefault(key, []).append(v[:, 0])
 
     def results(self) -> Iterator:
-        from mtsearch.metrics import summarize
-        from mtsearch.protocol import FINAL_STREAM, best_episode, record_trajectory
-        from mtsearch.runs import RunResult
+        from mtsearch.protocol import FINAL_STREAM, best_trajectory
+        from mtsearch.runs import build_result
 
         checkpoints = {key: np.stack(v, axis=1) for key, v in self.ckpt.items()}
         curves_all = {key: np.concatenate(v, axis=1) for key, v in self.curves.items()}
@@ -373,42 +372,25 @@ class QTrainer:
             start = time.perf_counter()
             policy = QGreedyPolicy(self.learner, [self.seeds[r]], runs=[r])
             final = self._evaluate(policy, FINAL_STREAM, self.cfg.final_episodes, runs=[r])
-            final = {key: _typed(key, v[0]) for key, v in final.items()}
+            final = {key: v[0] for key, v in final.items()}
             trajectory: dict[str, Any] = {}
             if self.game == "search":
-                best = best_episode(final)
-                trajectory = record_trajectory(policy, spec.env, self.seeds[r], FINAL_STREAM + best)
-                trajectory["episode"] = np.array(best)
-            curves = {key: _typed(key, v[r]) for key, v in curves_all.items()}
+                trajectory = best_trajectory(policy, spec.env, self.seeds[r], final)
+            curves = {key: v[r] for key, v in curves_all.items()}
             if "targets_found" not in curves:
                 curves["targets_found"] = np.zeros(len(curves["reward"]), dtype=np.int64)
             curves["loss"] = self.loss[r].copy()
-            ckpt = {key: _typed(key, v[r]) for key, v in checkpoints.items()}
+            ckpt = {key: v[r] for key, v in checkpoints.items()}
             ckpt["episode"] = self.ckpt_at.copy()
-            m = spec.env.n_targets if self.game == "search" else 1
-            omega1 = spec.env.omega1
-            metrics = {
-                "paper": summarize(ckpt, m, omega1),
-                "final": summarize(final, m, omega1),
-                "train": summarize(curves, m, omega1),
-            }
             wall = self.wall_s / self.k + (time.perf_counter() - start)
-            yield RunResult(
-                spec=spec,
-                metrics=metrics,
+            yield build_result(
+                spec,
                 curves=curves,
                 checkpoints=ckpt,
                 final_episodes=final,
                 trajectory=trajectory,
                 weights=self.learner.run_weights(r),
                 wall_time_s=wall,
-                episodes_per_s=self.cfg.episodes / wall,
+                episodes=self.cfg.episodes,
+                n_targets=spec.env.n_targets if self.game == "search" else 1,
             )
-
-
-def _typed(key: str, values: np.ndarray) -> np.ndarray:
-    if key in ("targets_found", "length"):
-        return np.asarray(values).astype(np.int64)
-    if key == "success":
-        return np.asarray(values).astype(bool)
-    return np.asarray(values).astype(np.float64)
