@@ -68,20 +68,26 @@ def kernel_rate(config: EnvConfig, n_batch: int, seconds: float) -> float:
 
 
 def reference_rate(config: EnvConfig, seconds: float) -> float:
-    """Agent-steps per CPU second of the plain-Python reference on the same work."""
+    """Agent-steps per CPU second of the plain-Python reference on the same work.
+
+    Timed per stretch of steps between resets, not per step: a clock read costs ~0.4 µs,
+    which per step would add ~1 % to the reference's time and flatter the ratio.
+    """
     env = ReferenceEnv(config, seed=0, stream=0)
     acts = _actions(1, config.n_agents, 256)[:, 0]
     env.reset()
     steps = 0
     busy = 0.0
     while busy < seconds:
+        t0 = time.thread_time()
         for a in acts:
-            t0 = time.thread_time()
             env.step(a)
-            busy += time.thread_time() - t0
             steps += 1
             if env.done:
+                busy += time.thread_time() - t0
                 env.reset()
+                t0 = time.thread_time()
+        busy += time.thread_time() - t0
     return steps * config.n_agents / busy
 
 

@@ -62,6 +62,13 @@ def param_row(config: EnvConfig) -> np.ndarray:
         p[K.P_EDGE2 + k] = e * e
     for k, v in enumerate(config.odor_values):
         p[K.P_ODOR + k] = v
+    p[K.P_INV_W] = 1.0 / p[K.P_WIDTH]
+    p[K.P_INV_H] = 1.0 / p[K.P_HEIGHT]
+    p[K.P_INV_ODOR] = 1.0 / p[K.P_ODOR_NORM]
+    p[K.P_GAIN] = p[K.P_SAFE] * p[K.P_AVOID_FACTOR] * p[K.P_SPEED]
+    p[K.P_BETA_PI] = p[K.P_BETA] / math.pi
+    p[K.P_SAFE2] = p[K.P_SAFE] * p[K.P_SAFE]
+    p[K.P_AVOID2] = p[K.P_AVOID] * p[K.P_AVOID]
     return p
 
 
@@ -130,10 +137,13 @@ class BatchedSearchEnv:
         self.streams = tuple(streams)
         n, m = self.n_agents, self.n_targets
 
-        self._params = np.ascontiguousarray(np.stack([param_row(c) for c in configs]))
+        # One parameter row per distinct config; env b reads row _pidx[b].
+        rows: dict[EnvConfig, int] = {}
+        self._pidx = np.array([rows.setdefault(c, len(rows)) for c in configs], dtype=np.int64)
+        self._params = np.ascontiguousarray(np.stack([param_row(c) for c in rows]))
         # (Δφ, cos Δφ, sin Δφ) per action, with math's cos/sin as the reference uses.
         self._yaw = np.array(
-            [[(a, math.cos(a), math.sin(a)) for a in c.yaw_actions] for c in configs],
+            [[(a, math.cos(a), math.sin(a)) for a in c.yaw_actions] for c in rows],
             dtype=np.float64,
         )
         self._start = np.ascontiguousarray(np.stack([start_layout(c) for c in configs]))
@@ -155,12 +165,14 @@ class BatchedSearchEnv:
         self._truncated = np.zeros(n_batch, dtype=np.bool_)
         self._sensor = np.zeros((n_batch, n))
         self._odor = np.zeros((n_batch, n))
-        self._obs = np.zeros((n_batch, n, K.observation_dim(n)))
-        self._reward = np.zeros(n_batch)
-        self._components = np.zeros((n_batch, K.N_COMPONENTS))
+        # The live lists of kernels.py (unfound targets) and the kernels' scratch rows.
+        m_pad = int(K.live_padded(m))
+        self._live = np.zeros((n_batch, m), dtype=np.int64)
+        self._live_xy = np.zeros((n_batch, 2, m_pad))
+        self._n_live = np.zeros(n_batch, dtype=np.int64)
+        self._rings = np.zeros((n_batch, n), dtype=np.int64)
         self._push = np.zeros((n_batch, n, 2))
-        self._seen = np.zeros((n_batch, n), dtype=np.int64)
-        self._nearest = np.zeros((n_batch, m))
+        self._obs_shape = (n_batch, n, K.observation_dim(n))
         self._all = np.ones(n_batch, dtype=np.bool_)
         self._started = False
 
@@ -213,7 +225,7 @@ class BatchedSearchEnv:
         K.reset_kernel(
             mask,
             self._params,
-            self.max_steps,
+            self._pidx,
             self._start,
             self._base,
             self._rng,
@@ -230,10 +242,13 @@ class BatchedSearchEnv:
             self._truncated,
             self._sensor,
             self._odor,
-            self._obs,
+            self._live,
+            self._live_xy,
+            self._n_live,
+            self._rings,
         )
         self._started = True
-        return self._obs.copy()
+        return self.observe()
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Apply actions [B, N] (ints in [0, n_actions)); returns obs, reward, terminated,
@@ -241,9 +256,17 @@ class BatchedSearchEnv:
         if not self._started:
             raise RuntimeError(f"{_OWNER}.step called before reset()")
         acts = self._check_actions(actions)
+        # The kernel writes the per-step outputs straight into fresh arrays the caller owns,
+        # so nothing is copied out of internal buffers (observe() recomputes obs from state).
+        obs = np.empty(self._obs_shape)
+        reward = np.empty(self.num_envs)
+        comps = np.empty((self.num_envs, K.N_COMPONENTS))
+        sensor = np.empty((self.num_envs, self.n_agents))
+        odor = np.empty((self.num_envs, self.n_agents))
         args = (
             acts,
             self._params,
+            self._pidx,
             self._yaw,
             self.max_steps,
             self._rng,
@@ -251,7 +274,6 @@ class BatchedSearchEnv:
             self._heading,
             self._hcos,
             self._hsin,
-            self._target_pos,
             self._found,
             self._found_step,
             self._t,
@@ -260,47 +282,50 @@ class BatchedSearchEnv:
             self._truncated,
             self._sensor,
             self._odor,
-            self._reward,
-            self._components,
-            self._obs,
+            self._live,
+            self._live_xy,
+            self._n_live,
+            self._rings,
             self._push,
-            self._seen,
-            self._nearest,
+            reward,
+            comps,
+            obs,
+            sensor,
+            odor,
         )
         if self.threads > 1:
-            K.step_kernel_parallel(self.threads, *args)
+            valid = K.step_kernel_parallel(self.threads, self.n_actions, *args)
         else:
-            K.step_kernel(*args)
-        comps = self._components.copy()
+            valid = K.step_checked(self.n_actions, *args)
+        if not valid:
+            raise self._bad_actions(actions)
         info = {
             "reward_components": {name: comps[:, k] for k, name in enumerate(K.COMPONENTS)},
-            "sensor": self._sensor.copy(),
-            "odor": self._odor.copy(),
+            "sensor": sensor,
+            "odor": odor,
         }
-        return (
-            self._obs.copy(),
-            self._reward.copy(),
-            self._terminated.copy(),
-            self._truncated.copy(),
-            info,
-        )
+        return obs, reward, self._terminated.copy(), self._truncated.copy(), info
 
     def _check_actions(self, actions: Any) -> np.ndarray:
+        """actions as a C-contiguous int64 [B, N] array; their range is checked by the kernel."""
         arr = np.asarray(actions)
+        if arr.shape != (self.num_envs, self.n_agents) or arr.dtype.kind not in "iu":
+            raise self._bad_actions(actions)
+        if arr.dtype != np.int64 or not arr.flags.c_contiguous:
+            arr = np.ascontiguousarray(arr, dtype=np.int64)
+        return arr
+
+    def _bad_actions(self, actions: Any) -> ValueError:
         shape = (self.num_envs, self.n_agents)
-        if arr.shape == shape and arr.dtype.kind in "iu":
-            if arr.dtype != np.int64 or not arr.flags.c_contiguous:
-                arr = np.ascontiguousarray(arr, dtype=np.int64)
-            if K.actions_valid(arr, self.n_actions):
-                return arr
         allowed = f"an integer array of shape {shape} with values in [0, {self.n_actions - 1}]"
-        raise _bad("step.actions", actions, allowed)
+        return _bad("step.actions", actions, allowed)
 
     def state(self) -> np.ndarray:
         """Global state [B, S] (SPEC §1): agents' poses, targets' (x, y, found), t / T_max."""
         out = np.empty((self.num_envs, self.state_dim))
         K.state_kernel(
             self._params,
+            self._pidx,
             self.max_steps,
             self._agent_pos,
             self._hcos,
@@ -314,7 +339,34 @@ class BatchedSearchEnv:
 
     def observe(self) -> np.ndarray:
         """The current observations [B, N, D]."""
-        return self._obs.copy()
+        obs = np.empty(self._obs_shape)
+        K.observe_kernel(
+            self._params,
+            self._pidx,
+            self.max_steps,
+            self.n_targets,
+            self._agent_pos,
+            self._hcos,
+            self._hsin,
+            self._n_live,
+            self._t,
+            self._sensor,
+            self._odor,
+            obs,
+        )
+        return obs
+
+    def get_rng_state(self) -> np.ndarray:
+        """The envs' RNG states [B, 4] (uint64): with the seeds they fix every later episode
+        from a reset on, so a trainer saves them to resume between episodes."""
+        return self._rng.copy()
+
+    def set_rng_state(self, state: Any) -> None:
+        """Restore states from get_rng_state (of an env with the same configs and seeds)."""
+        arr = np.asarray(state)
+        if arr.shape != self._rng.shape or arr.dtype != np.uint64:
+            raise _bad("set_rng_state.state", state, f"a uint64 array of shape {self._rng.shape}")
+        self._rng[...] = arr
 
     def set_state(
         self,
@@ -358,26 +410,27 @@ class BatchedSearchEnv:
         self._terminated[...] = self._found.all(axis=1)
         self._truncated[...] = False
         self._done[...] = self._terminated
-        K.observe_kernel(
+        K.refresh_kernel(
             self._params,
-            self.max_steps,
+            self._pidx,
             self._agent_pos,
             self._heading,
             self._hcos,
             self._hsin,
             self._target_pos,
             self._found,
-            self._t,
-            self._sensor,
+            self._live,
+            self._live_xy,
+            self._n_live,
+            self._rings,
             self._odor,
-            self._obs,
         )
-        return self._obs.copy()
+        return self.observe()
 
     def _points(self, name: str, value: Any, count: int) -> np.ndarray:
         arr = self._array(name, value, (self.num_envs, count, 2), np.float64)
-        w = self._params[:, K.P_WIDTH, None]
-        h = self._params[:, K.P_HEIGHT, None]
+        w = self._params[self._pidx, K.P_WIDTH, None]
+        h = self._params[self._pidx, K.P_HEIGHT, None]
         inside = (arr[..., 0] >= 0) & (arr[..., 0] <= w) & (arr[..., 1] >= 0) & (arr[..., 1] <= h)
         if not inside.all():
             raise _bad(f"set_state.{name}", value, "points inside the area [0, m] x [0, n]")
