@@ -214,12 +214,15 @@ def main(args: argparse.Namespace) -> int:
                 },
             )
             t2 = time.perf_counter()
+            # A rerun that trains nothing keeps the training time of the call that trained.
+            prev = timings.get(sec, {}) if not trained else {}
+            train_s = prev.get("train_s", t1 - t0)
             timings[sec] = {
-                "train_s": t1 - t0,
+                "train_s": train_s,
                 "notebook_s": t2 - t1,
-                "total_s": t2 - t0,
+                "total_s": train_s + t2 - t1,
                 "runs": len(specs),
-                "runs_trained": len(trained),
+                "runs_trained": prev.get("runs_trained", len(trained)),
                 "episodes": profile.episodes,
                 "max_steps": profile.max_steps,
                 "workers": args.workers,

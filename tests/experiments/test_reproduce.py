@@ -51,7 +51,10 @@ def test_reproduce_one_section_then_resume(tmp_path):
     second = _reproduce(tmp_path)
     assert second.returncode == 0, second.stderr[-3000:]
     assert "0 runs to train" in second.stdout
-    assert json.loads((tmp_path / "timings.json").read_text())["5.3"]["runs_trained"] == 0
+    # the rerun trained nothing, so the section keeps the training time of the first call
+    again = json.loads((tmp_path / "timings.json").read_text())["5.3"]
+    assert again["runs_trained"] == 2 and again["train_s"] == t["train_s"]
+    assert again["total_s"] == pytest.approx(again["train_s"] + again["notebook_s"])
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == stored
 
 
