@@ -18,26 +18,18 @@ import pytest
 from mtsearch.experiments.bands import (
     CANNOT_JUDGE,
     REPRODUCED,
-    claim_checks,
     load_deviations,
     load_section_metrics,
-    make_lookup,
-    value_checks,
 )
-from mtsearch.experiments.references import reference_check
+from mtsearch.experiments.deviations import banded_checks
 from mtsearch.paper import REPO_ROOT, load_paper
 
 RESULTS = Path(os.environ.get("MTSEARCH_RESULTS_DIR") or REPO_ROOT / "results")
 PAPER = load_paper()
 CELLS = load_section_metrics(RESULTS, "paper")
 DEVIATIONS = load_deviations(RESULTS / "deviations.json")
-LOOKUP = make_lookup(CELLS, "paper")
 # Our claim on the heuristic references (issue 6) is banded like the paper's own claims.
-CHECKS = [
-    c
-    for c in value_checks(PAPER, LOOKUP) + claim_checks(PAPER, LOOKUP) + [reference_check(LOOKUP)]
-    if c.kind != "trajectory"
-]
+CHECKS = banded_checks(PAPER, RESULTS)
 
 
 def _param(check):

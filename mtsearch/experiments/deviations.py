@@ -1,0 +1,85 @@
+"""Record the checks our results fail in results/deviations.json, numbers taken from the checks.
+
+`python -m mtsearch.experiments.deviations --section 5.2.1 --reason ... --evidence ...` adds a
+record for every check of the section that is "not reproduced" and not recorded yet; the paper
+value, ours and the CI come from the committed metrics, never typed by hand. Records whose
+check reproduces again are listed, not deleted: the strict xfail of the band test flags them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from mtsearch.experiments.bands import (
+    NOT_REPRODUCED,
+    REPRODUCED,
+    Check,
+    claim_checks,
+    load_deviations,
+    load_section_metrics,
+    make_lookup,
+    value_checks,
+)
+from mtsearch.experiments.references import reference_check
+from mtsearch.paper import REPO_ROOT, Paper, load_paper
+
+
+def banded_checks(paper: Paper, results_dir: Path) -> list[Check]:
+    """Every check SPEC §6 bands: table values, the paper's claims, our reference claim."""
+    lookup = make_lookup(load_section_metrics(results_dir, "paper"), "paper")
+    checks = value_checks(paper, lookup) + claim_checks(paper, lookup) + [reference_check(lookup)]
+    return [c for c in checks if c.kind != "trajectory"]
+
+
+def _plain(value):
+    return json.loads(json.dumps(value, default=float))
+
+
+def new_records(
+    checks: Sequence[Check], recorded: dict, sections: Sequence[str], reason: str, evidence: str
+) -> list[dict]:
+    if not reason.strip() or not evidence.strip():
+        raise ValueError("deviations: --reason and --evidence must both be non-empty")
+    return [
+        {
+            "claim": c.id,
+            "paper": _plain(c.paper),
+            "ours": _plain(c.ours),
+            "ci": _plain(c.ci),
+            "reason": reason,
+            "evidence": evidence,
+        }
+        for c in checks
+        if c.section in sections and c.verdict == NOT_REPRODUCED and c.id not in recorded
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m mtsearch.experiments.deviations")
+    parser.add_argument("--section", action="append", required=True, help="e.g. 5.2.1")
+    parser.add_argument("--reason", required=True)
+    parser.add_argument("--evidence", required=True)
+    parser.add_argument("--results-dir", type=Path, default=REPO_ROOT / "results")
+    args = parser.parse_args(argv)
+    path = args.results_dir / "deviations.json"
+    recorded = load_deviations(path)
+    checks = banded_checks(load_paper(), args.results_dir)
+    try:
+        added = new_records(checks, recorded, args.section, args.reason, args.evidence)
+    except ValueError as err:
+        parser.error(str(err))
+    stale = [c.id for c in checks if c.id in recorded and c.verdict == REPRODUCED]
+    records = [*recorded.values(), *added]
+    path.write_text(json.dumps(records, indent=1) + "\n")
+    print(f"{path.name}: {len(added)} added, {len(records)} recorded")
+    for cid in stale:
+        print(f"reproduces again, remove its record: {cid}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

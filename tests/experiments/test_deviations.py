@@ -1,0 +1,41 @@
+import json
+
+import pytest
+
+from mtsearch.experiments.bands import CANNOT_JUDGE, NOT_REPRODUCED, REPRODUCED, Check
+from mtsearch.experiments.deviations import main, new_records
+
+
+def _check(cid, verdict, section="5.2.1"):
+    return Check(cid, "value", verdict, 69.41, 14.5, (4.5, 24.5), "detail", section)
+
+
+def test_only_unrecorded_failures_of_the_asked_sections_are_added():
+    checks = [
+        _check("a", NOT_REPRODUCED),
+        _check("b", REPRODUCED),
+        _check("c", CANNOT_JUDGE),
+        _check("d", NOT_REPRODUCED, section="5.4"),
+        _check("e", NOT_REPRODUCED),
+    ]
+    added = new_records(checks, {"e": {}}, ["5.2.1"], "why", "runs x")
+    assert [r["claim"] for r in added] == ["a"]
+    assert added[0] == {
+        "claim": "a",
+        "paper": 69.41,
+        "ours": 14.5,
+        "ci": [4.5, 24.5],
+        "reason": "why",
+        "evidence": "runs x",
+    }
+    with pytest.raises(ValueError, match="--reason and --evidence"):
+        new_records(checks, {}, ["5.2.1"], " ", "runs x")
+
+
+def test_cli_without_results_records_nothing_and_keeps_old_records(tmp_path, capsys):
+    old = {"claim": "x", "paper": 1, "ours": 2, "ci": [0, 3], "reason": "r", "evidence": "e"}
+    (tmp_path / "deviations.json").write_text(json.dumps([old]))
+    argv = ["--section", "5.2.1", "--reason", "r", "--evidence", "e"]
+    assert main([*argv, "--results-dir", str(tmp_path)]) == 0
+    assert json.loads((tmp_path / "deviations.json").read_text()) == [old]
+    assert "0 added, 1 recorded" in capsys.readouterr().out
