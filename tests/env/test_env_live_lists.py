@@ -3,24 +3,11 @@ against the plain-Python reference, which has neither."""
 
 import numpy as np
 import pytest
+from env_helpers import assert_step_equal
 
 from mtsearch import EnvConfig
-from mtsearch.env import COMPONENTS, BatchedSearchEnv
+from mtsearch.env import BatchedSearchEnv
 from mtsearch.env.reference import ReferenceEnv
-
-
-def _assert_step_equal(env, refs, acts):
-    obs, reward, term, trunc, info = env.step(acts)
-    for b, r in enumerate(refs):
-        r_obs, r_reward, r_term, r_trunc, r_comp = r.step(acts[b])
-        np.testing.assert_allclose(obs[b], r_obs, rtol=0, atol=1e-12)
-        assert reward[b] == pytest.approx(r_reward, rel=0, abs=1e-12)
-        assert (term[b], trunc[b]) == (r_term, r_trunc)
-        for k in COMPONENTS:
-            assert info["reward_components"][k][b] == pytest.approx(r_comp[k], abs=1e-12)
-        np.testing.assert_allclose(info["sensor"][b], r.sensor, rtol=0, atol=0)
-        np.testing.assert_allclose(info["odor"][b], r.odor, rtol=0, atol=1e-12)
-        assert env.found_step[b].tolist() == r.found_step
 
 
 def test_repeated_configs_share_a_row_and_step_like_the_reference():
@@ -36,7 +23,7 @@ def test_repeated_configs_share_a_row_and_step_like_the_reference():
         np.testing.assert_allclose(obs[k], r.reset(), rtol=0, atol=1e-12)
     rng = np.random.default_rng(1)
     for _ in range(80):
-        _assert_step_equal(env, refs, rng.integers(0, 3, (5, 3)))
+        assert_step_equal(env, refs, rng.integers(0, 3, (5, 3)))
 
 
 @pytest.mark.parametrize("n_targets", [1, 8, 9, 20])
@@ -59,5 +46,5 @@ def test_finds_across_padding_blocks_match_the_reference(n_targets):
             r_obs = r.set_state(target_pos=targets[k], found=found[k], **state)
             np.testing.assert_allclose(obs[k], r_obs, rtol=0, atol=1e-12)
         for _ in range(60):
-            _assert_step_equal(env, refs, rng.integers(0, 3, (3, 3)))
+            assert_step_equal(env, refs, rng.integers(0, 3, (3, 3)))
         assert env.found.sum() > 0

@@ -2,9 +2,10 @@
 
 import numpy as np
 import pytest
+from env_helpers import assert_step_equal
 
 from mtsearch import EnvConfig
-from mtsearch.env import COMPONENTS, BatchedSearchEnv
+from mtsearch.env import BatchedSearchEnv
 from mtsearch.env.reference import ReferenceEnv
 
 
@@ -64,14 +65,8 @@ def test_kernel_equals_reference_on_random_states(cfg):
             np.testing.assert_allclose(obs[b], r.set_state(**states[b]), rtol=0, atol=1e-12)
         for _step in range(40):
             acts = rng.integers(0, cfg.n_actions, (3, cfg.n_agents))
-            obs, reward, term, trunc, info = env.step(acts)
+            assert_step_equal(env, refs, acts)
             for b, r in enumerate(refs):
-                r_obs, r_reward, r_term, r_trunc, r_comp = r.step(acts[b])
-                np.testing.assert_allclose(obs[b], r_obs, rtol=0, atol=1e-12)
-                assert reward[b] == pytest.approx(r_reward, rel=0, abs=1e-12)
-                assert (term[b], trunc[b]) == (r_term, r_trunc)
-                for k in COMPONENTS:
-                    assert info["reward_components"][k][b] == pytest.approx(r_comp[k], abs=1e-12)
                 np.testing.assert_allclose(env.state()[b], r.state(), rtol=0, atol=1e-12)
                 assert env.found_step[b].tolist() == r.found_step
 
