@@ -6,6 +6,7 @@ STAMP := $(VENV)/.installed
 PROFILE ?= paper
 SECTION ?= all
 WORKERS ?= 2
+ALGOS ?=
 
 .PHONY: test reproduce bench lab lint clean-venv
 
@@ -26,7 +27,8 @@ test: lint
 	$(PY) -m pytest -q
 
 reproduce: $(STAMP)
-	$(PY) -m mtsearch reproduce --profile $(PROFILE) --section $(SECTION) --workers $(WORKERS)
+	$(PY) -m mtsearch reproduce --profile $(PROFILE) --section $(SECTION) --workers $(WORKERS) \
+		$(if $(ALGOS),--algos $(ALGOS))
 
 bench: $(STAMP)
 	$(PY) -m mtsearch.bench

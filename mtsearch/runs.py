@@ -210,6 +210,11 @@ class RunStore:
         self._read_header(path, expect=spec)
         return True
 
+    def wall_time_s(self, spec: RunSpec) -> float:
+        """Training wall time of a stored run, read from its header alone."""
+        header = self._read_header(self.json_path(spec), expect=spec)
+        return float(_from_json(header.get("wall_time_s")))
+
     def load(self, spec: RunSpec) -> RunResult:
         path = self.json_path(spec)
         if not path.exists():

@@ -86,13 +86,17 @@ def comparison_markdown(cells: Sequence[Mapping[str, Any]] | None) -> str:
     """
     if cells is None:
         return f"❔ cannot be judged: no runs of §5.4 under this profile ({CLAIM_ID})."
-    missing = [a for a in (*HEURISTICS, *LEARNERS) if _cell(cells, a) is None]
-    if missing:
+    refs = [h for h in HEURISTICS if _cell(cells, h) is not None]
+    learners = [a for a in LEARNERS if _cell(cells, a) is not None]
+    missing = [a for a in (*HEURISTICS, *LEARNERS) if a not in (*refs, *learners)]
+    if not refs or not learners:
         return f"❔ cannot be judged: no runs for {', '.join(missing)} ({CLAIM_ID})."
     header = ["reference", "learner", *(f"Δ {m} [95 % CI]" for m in METRICS)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for h in HEURISTICS:
-        for a in LEARNERS:
+    if missing:
+        lines = [f"No runs yet for {', '.join(missing)}.", "", *lines]
+    for h in refs:
+        for a in learners:
             cols = []
             for m in METRICS:
                 ref, lrn = _cell(cells, h)["paper"].get(m), _cell(cells, a)["paper"].get(m)

@@ -236,7 +236,8 @@ def build_report(
             if c["id"] in deviations:
                 c["detail"] = f"{c['detail']} — recorded deviation: {deviations[c['id']]['reason']}"
             checks.append(c)
-        lines.append(section_markdown(sec, data["cells"], checks, paper))
+        not_run = data.get("not_run", [])
+        lines.append(section_markdown(sec, data["cells"], checks, paper, not_run))
         if sec == "5.4":
             lines += [
                 "**How the heuristic references compare with every learner** "

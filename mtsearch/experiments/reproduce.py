@@ -31,7 +31,7 @@ from mtsearch.experiments.readme import write_readme_results
 from mtsearch.experiments.report import summary_rows, write_report
 from mtsearch.experiments.section import default_results_dir
 from mtsearch.paper import REPO_ROOT
-from mtsearch.runs import RunStore
+from mtsearch.runs import RunSpec, RunStore
 
 NOTEBOOK_DIR = REPO_ROOT / "notebooks"
 
@@ -58,6 +58,17 @@ def _device(text: str) -> str:
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise argparse.ArgumentTypeError(f"{text!r} is invalid: no CUDA device here; use cpu")
     return text
+
+
+def _algos(text: str) -> tuple[str, ...]:
+    from mtsearch.algos.registry import ALGORITHMS
+
+    names = tuple(a.strip() for a in text.split(",") if a.strip())
+    bad = [a for a in names if a not in ALGORITHMS]
+    if not names or bad:
+        allowed = ", ".join(ALGORITHMS)
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed a comma list of {allowed}")
+    return names
 
 
 def _scheduler(text: str) -> str:
@@ -99,6 +110,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--seeds", type=_positive_int, default=None, help="seeds per cell (default: the profile's)"
+    )
+    parser.add_argument(
+        "--algos",
+        type=_algos,
+        default=None,
+        metavar="A,B",
+        help="train only these algorithms' runs (default all); the notebooks and the report "
+        "show every run stored, the others as not run",
     )
 
 
@@ -157,7 +176,7 @@ def main(args: argparse.Namespace) -> int:
     store = RunStore(results_dir / "runs")
     address = scheduler_address(args.scheduler)
     paper_sections = [s for s in sections if s in SECTIONS]
-    planned = profile_specs(profile, paper_sections, args.seeds)
+    planned = _only(profile_specs(profile, paper_sections, args.seeds), args.algos)
     if SENSITIVITY in sections:
         planned = unique_specs([*planned, *sensitivity.planned_specs(profile, store, args.seeds)])
     missing = [s for s in planned if not store.has(s)]
@@ -199,7 +218,12 @@ def main(args: argparse.Namespace) -> int:
                     s for c in section_cells(sec, profile, args.seeds) for s in c.specs
                 )
                 trained = run_specs(
-                    specs, store, args.workers, args.scheduler, args.device, progress=bar.update
+                    _only(specs, args.algos),
+                    store,
+                    args.workers,
+                    args.scheduler,
+                    args.device,
+                    progress=bar.update,
                 )
             t1 = time.perf_counter()
             bar.set_postfix_str(f"§{sec} notebook")
@@ -211,18 +235,24 @@ def main(args: argparse.Namespace) -> int:
                     "results_dir": repo_relative(results_dir, NOTEBOOK_DIR),
                     "seeds": args.seeds,
                     "workers": args.workers,
+                    **({"algos": list(args.algos)} if args.algos and sec in SECTIONS else {}),
                 },
             )
             t2 = time.perf_counter()
-            # A rerun that trains nothing keeps the training time of the call that trained.
-            prev = timings.get(sec, {}) if not trained else {}
-            train_s = prev.get("train_s", t1 - t0)
+            # Calls that train add their time (a section may be trained in several calls,
+            # resumed or one algorithm at a time); a call that trains nothing adds none.
+            prev = timings.get(sec, {})
+            train_s = prev.get("train_s", 0.0) + (t1 - t0 if trained or not prev else 0.0)
+            stored = [s for s in specs if store.has(s)]
             timings[sec] = {
                 "train_s": train_s,
                 "notebook_s": t2 - t1,
                 "total_s": train_s + t2 - t1,
                 "runs": len(specs),
-                "runs_trained": prev.get("runs_trained", len(trained)),
+                "runs_trained": prev.get("runs_trained", 0) + len(trained),
+                "runs_stored": len(stored),
+                # Per-run training time from the run files: compute, whichever call trained it.
+                "run_wall_s": sum(store.wall_time_s(s) for s in stored),
                 "episodes": profile.episodes,
                 "max_steps": profile.max_steps,
                 "workers": args.workers,
@@ -238,6 +268,10 @@ def main(args: argparse.Namespace) -> int:
     if profile.name == "paper":
         _update_readme(results_dir)
     return 0
+
+
+def _only(specs: list[RunSpec], algos: tuple[str, ...] | None) -> list[RunSpec]:
+    return specs if algos is None else [s for s in specs if s.algo in algos]
 
 
 def _update_readme(results_dir: Path) -> None:

@@ -61,6 +61,7 @@ class SectionResult:
     checks: list[bands.Check]
     figures: dict[str, Path] = field(default_factory=dict)
     train_s: float = 0.0
+    not_run: list[str] = field(default_factory=list)  # ids of cells with runs not yet stored
 
     def cell(self, selector: dict[str, Any]) -> CellResult:
         hits = [c for c in self.cells if selector_matches(selector, c.cell.where)]
@@ -80,7 +81,8 @@ class SectionResult:
         from mtsearch.experiments.tables import section_markdown
 
         checks = [check_record(c) for c in self.checks]
-        return section_markdown(self.section, cell_records(self.cells), checks, self.paper)
+        cells = cell_records(self.cells)
+        return section_markdown(self.section, cells, checks, self.paper, self.not_run)
 
 
 def _num(v: Any) -> float:
@@ -171,22 +173,33 @@ def run_section(
     device: str = "cpu",
     progress: Callable[[int], None] | None = None,
     figures: bool = True,
+    algos: Sequence[str] | None = None,
 ) -> SectionResult:
-    """Train the section's missing runs, then write its metrics.json and figures."""
+    """Train the section's missing runs, then write its metrics.json and figures.
+
+    With `algos`, only those algorithms' runs are trained; a cell whose runs are not all
+    stored is left out (listed in `not_run`), so its rows and claims cannot be judged.
+    """
     prof = get_profile(profile)
     results_dir = Path(results_dir) if results_dir is not None else default_results_dir(profile)
     store = RunStore(results_dir / "runs")
     cells = section_cells(section, prof, seeds)
+    todo = [s for c in cells for s in c.specs if algos is None or s.algo in algos]
     start = time.perf_counter()
-    run_specs([s for c in cells for s in c.specs], store, workers, scheduler, device, progress)
+    run_specs(todo, store, workers, scheduler, device, progress)
     train_s = time.perf_counter() - start
     paper = load_paper()
-    results = []
+    results, not_run = [], []
     for c in cells:
+        if not all(store.has(s) for s in c.specs):
+            not_run.append(c.id)
+            continue
         runs = [store.load(s) for s in c.specs]
         results.append(CellResult(c, runs, summarize_cell(runs)))
     checks = section_checks(section, results, paper)
-    res = SectionResult(section, profile, results_dir, results, paper, checks, train_s=train_s)
+    res = SectionResult(
+        section, profile, results_dir, results, paper, checks, train_s=train_s, not_run=not_run
+    )
     res.out_dir.mkdir(parents=True, exist_ok=True)
     if figures:
         from mtsearch.experiments.plots import section_figures
@@ -204,6 +217,7 @@ def write_metrics(res: SectionResult) -> Path:
         "budget": {"episodes": prof.episodes, "max_steps": prof.max_steps},
         "code_version": code_version(),
         "cells": cell_records(res.cells),
+        "not_run": list(res.not_run),
         "checks": [check_record(c) for c in res.checks],
         "figures": {k: str(p.relative_to(res.out_dir)) for k, p in res.figures.items()},
     }

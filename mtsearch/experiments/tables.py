@@ -130,10 +130,20 @@ def verdict_counts(checks: Sequence[Record]) -> dict[str, int]:
 
 
 def section_markdown(
-    section: str, cells: Sequence[Record], checks: Sequence[Record], paper: Paper
+    section: str,
+    cells: Sequence[Record],
+    checks: Sequence[Record],
+    paper: Paper,
+    not_run: Sequence[str] = (),
 ) -> str:
     """Every table of the section, the cells without a table, references, and the claims."""
     parts = []
+    if not_run:
+        parts.append(
+            "**Not trained yet** (runs not stored, so their rows and claims cannot be judged; "
+            f"`make reproduce SECTION={section}` trains them): "
+            + "; ".join(f"`{c}`" for c in not_run)
+        )
     tables = paper.tables_of(section)
     for t in tables:
         number = t.id.removeprefix("table")

@@ -48,7 +48,11 @@ def test_reference_claim_verdicts():
 def test_comparison_table_every_reference_against_every_learner():
     assert "cannot be judged: no runs of §5.4" in references.comparison_markdown(None)
     partial = _cells({k: v for k, v in VALUES.items() if k != "random"})
-    assert "cannot be judged: no runs for random" in references.comparison_markdown(partial)
+    md = references.comparison_markdown(partial)
+    assert md.startswith("No runs yet for random.") and "| random |" not in md
+    assert sum(ln.startswith("| sweep |") for ln in md.splitlines()) == 6
+    refs_only = _cells({k: v for k, v in VALUES.items() if k in ("random", "sweep")})
+    assert "cannot be judged: no runs for reinforce-ap" in references.comparison_markdown(refs_only)
     md = references.comparison_markdown(_cells(VALUES))
     rows = [ln for ln in md.splitlines()[2:]]
     assert len(rows) == 2 * 6

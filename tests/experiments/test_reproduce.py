@@ -64,6 +64,7 @@ def test_bad_flags_are_argparse_errors(tmp_path):
         (["--workers", "0"], "--workers: '0' is invalid"),
         (["--device", "tpu"], "--device: 'tpu' is invalid"),
         (["--scheduler", "localhost:8786"], "--scheduler: 'localhost:8786' is invalid"),
+        (["--algos", "qmix,qmixx"], "--algos: 'qmix,qmixx' is invalid: allowed a comma list"),
     ]:
         res = _reproduce(tmp_path, *flags)
         assert res.returncode == 2 and needle in res.stderr, res.stderr
@@ -78,3 +79,19 @@ def test_paths_written_into_notebooks_are_repo_relative(tmp_path):
         == "notebooks/05_3_trajectories.ipynb"
     )
     assert repo_relative(tmp_path) == str(tmp_path.resolve())  # outside the checkout: kept
+
+
+@pytest.mark.slow
+def test_reproduce_some_algorithms_leaves_the_other_cells_not_run(tmp_path):
+    res = _reproduce(tmp_path, "--section", "5.4", "--algos", "random")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "1 runs to train" in res.stdout
+    assert [p.name.split("-")[0] for p in (tmp_path / "runs").glob("*.json")] == ["random"]
+    metrics = json.loads((tmp_path / "5.4" / "metrics.json").read_text())
+    assert [c["where"]["algo"] for c in metrics["cells"]] == ["random"]
+    assert len(metrics["not_run"]) == 7 and not any("random" in c for c in metrics["not_run"])
+    verdicts = {c["id"]: c["verdict"] for c in metrics["checks"]}
+    assert verdicts["5.4-qmix-second-rate"] == "cannot be judged"
+    t = json.loads((tmp_path / "timings.json").read_text())["5.4"]
+    assert (t["runs"], t["runs_stored"], t["runs_trained"]) == (8, 1, 1)
+    assert "**Not trained yet**" in (tmp_path / "REPORT.md").read_text()
