@@ -13,6 +13,7 @@ import hashlib
 import io
 import json
 import os
+import shutil
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -41,9 +42,16 @@ def partial_path(checkpoint_dir: str | os.PathLike[str], members: Sequence[str])
     return Path(checkpoint_dir) / f"{task_id(members)}.npz"
 
 
+def buffer_dir(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> Path:
+    """Folder of a task's large resumable state (replay buffers), never committed."""
+    return Path(checkpoint_dir) / f"{task_id(members)}.buffer"
+
+
 def discard_partial(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> None:
-    """Remove a task's partial file (once its results are safe elsewhere); none is fine."""
+    """Remove a task's partial file and buffer folder (once its results are safe elsewhere);
+    none is fine."""
     partial_path(checkpoint_dir, members).unlink(missing_ok=True)
+    shutil.rmtree(buffer_dir(checkpoint_dir, members), ignore_errors=True)
 
 
 def save_partial(

@@ -163,5 +163,5 @@ def test_only_resumable_algorithms_get_a_checkpoint_dir():
         "checkpoint_every": 250,
     }
     assert resume_options(get_algorithm("reinforce-ap"), None) == {}
-    for name in ("iql", "qmix", "random"):
-        assert resume_options(get_algorithm(name), "d") == {}
+    assert resume_options(get_algorithm("qmix"), "d")["checkpoint_dir"] == "d"
+    assert resume_options(get_algorithm("random"), "d") == {}

@@ -2,7 +2,7 @@
 z-conditioned QMIX mixer, and a discriminator trained with the mutual-information loss."""
 
 from mtsearch.algos.marl.config import MavenConfig
-from mtsearch.algos.marl.learner import QAlgorithm
 from mtsearch.algos.marl.mixers import MavenMixer
+from mtsearch.algos.marl.trainer import QAlgorithm
 
 ALGORITHM = QAlgorithm("maven", MavenConfig, MavenMixer, noise=True)

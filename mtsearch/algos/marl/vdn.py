@@ -1,7 +1,7 @@
 """VDN (Sunehag et al. 2018): Q_tot = Σ_i Q_i."""
 
 from mtsearch.algos.marl.config import QConfig
-from mtsearch.algos.marl.learner import QAlgorithm
 from mtsearch.algos.marl.mixers import VDNMixer
+from mtsearch.algos.marl.trainer import QAlgorithm
 
 ALGORITHM = QAlgorithm("vdn", QConfig, VDNMixer)
