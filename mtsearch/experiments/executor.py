@@ -16,6 +16,7 @@ import math
 import multiprocessing
 import os
 import queue as queue_mod
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -95,7 +96,10 @@ def plan_tasks(specs: Sequence[RunSpec], workers: int) -> list[list[RunSpec]]:
 def limit_threads() -> None:
     """One compute thread in this process (numba, torch, BLAS)."""
     for name in THREAD_ENV:
-        os.environ[name] = "1"
+        # numba refuses a changed NUMBA_NUM_THREADS once its pool runs (a Dask worker thread
+        # in a process that used numba before); set_num_threads below still limits it.
+        if name != "NUMBA_NUM_THREADS" or "numba" not in sys.modules:
+            os.environ[name] = "1"
     import numba
     import torch
 
