@@ -232,6 +232,18 @@ def wrap_angle(phi):
     return phi - 2.0 * math.pi * math.floor((phi + math.pi) / (2.0 * math.pi))
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def turn(phi, dphi):
+    """wrap_angle(phi + dphi) for phi in [-π, π) and |dphi| <= π (EnvConfig checks θ_max <= π),
+    bit for bit, without the division and floor: there the floor is -1, 0 or 1, and it is 1
+    exactly when phi + π >= 2π and -1 exactly when phi + π < 0 (rounding cannot cross either,
+    as the doubles next to 2π are farther apart than 2π·2⁻⁵⁴)."""
+    phi = phi + dphi
+    s = phi + math.pi
+    k = (1.0 if s >= 2.0 * math.pi else 0.0) - (1.0 if s < 0.0 else 0.0)
+    return phi - 2.0 * math.pi * k
+
+
 @njit(cache=True, error_model="numpy")
 def reset_kernel(
     mask,
@@ -381,23 +393,6 @@ def step_kernel(
             reward[b] = 0.0
             for c in range(N_COMPONENTS):
                 components[b, c] = 0.0
-            _emit(
-                b,
-                p,
-                params,
-                t_max,
-                n_targets,
-                agent_pos,
-                hcos,
-                hsin,
-                n_live,
-                t,
-                sensor,
-                odor,
-                obs,
-                sensor_out,
-                odor_out,
-            )
             continue
         width = params[p, P_WIDTH]
         height = params[p, P_HEIGHT]
@@ -407,7 +402,7 @@ def step_kernel(
         n_clipped = 0
         for i in range(n_agents):
             a = actions[b, i]
-            heading[b, i] = wrap_angle(heading[b, i] + yaw[p, a, 0])  # Eq. 2
+            heading[b, i] = turn(heading[b, i], yaw[p, a, 0])  # Eq. 2
             # cos/sin of φ + Δφ by the angle-sum rule: two trig calls per agent would cost ~40 %
             # of the whole step; the rounding drift stays below 1e-13 over an episode.
             c0 = hcos[b, i]
@@ -418,12 +413,11 @@ def step_kernel(
             hsin[b, i] = s
             x = agent_pos[b, i, 0] + speed * c  # Eq. 2
             y = agent_pos[b, i, 1] + speed * s
-            if x < 0.0 or x > width or y < 0.0 or y > height:
-                n_clipped += 1
-                x = min(max(x, 0.0), width)
-                y = min(max(y, 0.0), height)
-            agent_pos[b, i, 0] = x
-            agent_pos[b, i, 1] = y
+            # Branch-free: agents at a wall make this test a coin flip for the predictor; the
+            # clip leaves an inside point unchanged.
+            n_clipped += int(x < 0.0) | int(x > width) | int(y < 0.0) | int(y > height)
+            agent_pos[b, i, 0] = min(max(x, 0.0), width)
+            agent_pos[b, i, 1] = min(max(y, 0.0), height)
 
         # 3-4. Collision penalty and avoidance push, both from the positions after the move.
         safe2 = params[p, P_SAFE2]
@@ -561,9 +555,12 @@ def step_kernel(
         components[b, 3] = all_bonus
         components[b, 6] = presence
         reward[b] = movement + odor_sum + find + all_bonus + boundary + collision + presence
+
+    # One pass writes the fresh outputs of every env, finished or not.
+    for b in range(n_batch):
         _emit(
             b,
-            p,
+            pidx[b],
             params,
             t_max,
             n_targets,
