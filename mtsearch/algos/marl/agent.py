@@ -11,6 +11,8 @@ import math
 
 import torch
 
+from mtsearch.algos.marl.gru import gru_sequence
+
 Params = dict[str, torch.Tensor]
 
 
@@ -111,17 +113,12 @@ class RNNAgent:
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Whole episodes: x [K, T, R, in] → q [K, T, R, A], hidden states [K, T, R, H].
 
-        The input projections of all steps are one matmul; only the recurrence loops over t.
+        The input projections of all steps are one matmul; the recurrence is one fused op.
         """
-        k, t_len, r, _ = x.shape
+        k, _, r, _ = x.shape
         gi = linear(p, "rnn_in", torch.relu(linear(p, "fc1", x)))
-        h = x.new_zeros(k, r, self.hidden_dim)
-        hs = []
-        # unbind, not gi[:, t]: the backward of T slices would build T full-size zero tensors.
-        for gi_t in gi.unbind(1):
-            h = gru_cell(p, gi_t, h)
-            hs.append(h)
-        hidden = torch.stack(hs, dim=1)
+        h0 = x.new_zeros(k, r, self.hidden_dim)
+        hidden = gru_sequence(gi, p["rnn_h.w"], p["rnn_h.b"], h0)
         if head_w is None:
             return linear(p, "fc2", hidden), hidden
         return torch.einsum("krah,ktrh->ktra", head_w, hidden), hidden
