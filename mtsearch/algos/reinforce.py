@@ -1,10 +1,11 @@
 """Improved REINFORCE (paper §4, Algorithms 1-2, Eq. 19), trained as a population.
 
 K runs that share n_agents, n_targets, max_steps and the episode budget train in one batched
-computation: per step one no-grad torch forward for all K policies (stacked weights), then the
-numba selection and env step; after the episode one update for all K runs (runs' parameters
-are disjoint, so each run gets its own gradient): on the CPU a hand BPTT from the rollout's
-records (`PolicyStack.accumulate_grads`), elsewhere autograd through a recompute-forward; then
+computation: per step one forward for all K policies (stacked weights; on the CPU one numba
+call, `PolicyStack.rollout_probs`, elsewhere torch), then the numba selection and env step;
+after the episode one update for all K runs (runs' parameters are disjoint, so each run gets
+its own gradient): on the CPU a hand BPTT from the rollout's records
+(`PolicyStack.accumulate_grads`), elsewhere autograd through a recompute-forward; then
 per-run grad-norm clipping and RMSprop. Every per-run quantity (env stream, selection stream,
 initial weights, optimizer state, buffer shapes) depends only on that run, so a run gives the
 same numbers, bit for bit, alone or in any population.
@@ -54,8 +55,10 @@ from mtsearch.runs import build_result, typed_episodes
 from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
-# Partial files (mtsearch.algos.partial) of this trainer; bump when their contents change.
-PARTIAL_TRAINER, PARTIAL_VERSION = "reinforce-population", 1
+# Partial files (mtsearch.algos.partial) of this trainer; bump when their contents change or
+# the numerics do (2: the fused numba forward rounds differently, so a task never resumes
+# across the change half in one rounding and half in the other).
+PARTIAL_TRAINER, PARTIAL_VERSION = "reinforce-population", 2
 
 
 @dataclass(frozen=True)
@@ -384,7 +387,9 @@ class PopulationTrainer:
         self.wall_s = 0.0
         # On the CPU: hand BPTT from rollout records; elsewhere: autograd through `sequence`.
         self.fast = self.device.type == "cpu"
-        self.rec = new_records(self.k, self.t_max, self.n, c0.hidden) if self.fast else None
+        self.rec = (
+            new_records(self.k, self.t_max, self.n, c0.hidden, self.n_act) if self.fast else None
+        )
 
     def train(self) -> None:
         with single_thread():
@@ -495,24 +500,24 @@ class PopulationTrainer:
         xs = np.zeros((k, t_max, n, obs.shape[2] + n + self.n_act), dtype=np.float32)
         acts = np.zeros((k, t_max, n), dtype=np.int64)
         rewards = np.zeros((k, t_max))
+        probs = np.zeros((k, n, self.n_act))
         last = np.full((k, n), -1, dtype=np.int64)
-        h = self.stack.initial_hidden(n)
+        h = None if self.fast else self.stack.initial_hidden(n)
         active = ~np.asarray(self.env.done)
         t = 0
         with torch.no_grad():
             while active.any() and t < t_max:
                 fill_inputs(obs, last, active, xs[:, t])
-                x = xs[:, t]
                 if self.fast:
-                    logits, h = self.stack.rollout_step(torch.from_numpy(x), h, self.rec, t)
+                    self.stack.rollout_probs(xs[:, t], active, self.rec, t, probs)
                 else:
-                    logits, h = self.stack.step(torch.from_numpy(x).to(dev), h)
-                probs = torch.softmax(logits, dim=-1).cpu().numpy()
+                    logits, h = self.stack.step(torch.from_numpy(xs[:, t]).to(dev), h)
+                    probs = torch.softmax(logits, dim=-1).cpu().numpy()
                 actions = self.selector(probs, eps, active)
                 acts[:, t] = actions
                 obs, reward, _, _, _ = self.env.step(actions)
                 rewards[:, t] = reward
-                last = actions.copy()
+                last = actions
                 active = ~np.asarray(self.env.done)
                 t += 1
         lengths = np.asarray(self.env.t, dtype=np.int64).copy()
@@ -529,9 +534,7 @@ class PopulationTrainer:
             ).sum()
 
         if self.fast:
-            ended = np.arange(t_max)[:, None] >= lengths[None, :]
-            self.rec["h"][torch.from_numpy(ended)] = 0.0
-            self.stack.accumulate_grads(xs, self.rec, t, loss_fn)
+            self.stack.accumulate_grads(xs, self.rec, lengths, loss_fn)
         else:
             loss_fn(self.stack.sequence(torch.from_numpy(xs).to(dev))).backward()
         self.grad_norm[:, ep] = self.opt.step().cpu().numpy()

@@ -88,7 +88,8 @@ def _grads(stack):
 
 
 def test_hand_bptt_matches_autograd():
-    """accumulate_grads (hand BPTT) against autograd through `sequence`, with padded rows."""
+    """rollout_probs + accumulate_grads (hand BPTT) against autograd through `sequence`, with
+    padded rows whose records hold stale values (as a population's ended runs do)."""
     stack = PolicyStack.init([3, 4, 5], in_dim=6, hidden=8, n_actions=3)
     k, t, r = 3, 9, 2
     g = torch.Generator().manual_seed(2)
@@ -103,16 +104,16 @@ def test_hand_bptt_matches_autograd():
 
     ref_logits = stack.sequence(xs)
     loss_ref = loss_fn(ref_logits)
-    ref_logits = ref_logits.detach()
+    ref_probs = torch.softmax(ref_logits.detach(), -1)
     loss_ref.backward()
     ref = _grads(stack)
-    h = stack.initial_hidden(r)
-    rec = new_records(k, t, r, 8)
+    rec = {n: np.full_like(v, 0.5) for n, v in new_records(k, t, r, 8, 3).items()}
+    probs = np.zeros((k, r, 3))
     for s in range(t):
-        logits, h = stack.rollout_step(xs[:, s], h, rec, s)
-        torch.testing.assert_close(logits, ref_logits[:, s], rtol=1e-5, atol=1e-6)
-    rec["h"][mask.T == 0] = 0.0
-    loss = stack.accumulate_grads(xs.numpy(), rec, int(lengths.max()), loss_fn)
+        active = (lengths > s).numpy()
+        stack.rollout_probs(xs[:, s].numpy(), active, rec, s, probs)
+        np.testing.assert_allclose(probs[active], ref_probs[active, s], rtol=1e-5, atol=1e-6)
+    loss = stack.accumulate_grads(xs.numpy(), rec, lengths.numpy(), loss_fn)
     got = _grads(stack)
     torch.testing.assert_close(loss, loss_ref.detach(), rtol=1e-5, atol=1e-5)
     for name in ref:
