@@ -12,6 +12,7 @@ from mtsearch.config import EnvConfig
 from mtsearch.env import BatchedSearchEnv
 from mtsearch.experiments.executor import partial_dir, run_specs
 from mtsearch.runs import RunSpec, RunStore
+from tests.resume_checks import assert_same_run
 
 # Random targets (mode "mix") and preference selection: both RNG streams matter.
 ENV = EnvConfig(n_agents=2, n_targets=2, max_steps=40)
@@ -21,7 +22,6 @@ SPECS = [
     RunSpec("reinforce-ap", ENV.replace(start="centralized"), {**BUDGET, "omega2": 0.8}, 4),
 ]
 EVERY = 7
-GROUPS = ("curves", "checkpoints", "final_episodes", "trajectory", "weights")
 
 
 class Kill(KeyboardInterrupt):
@@ -47,18 +47,6 @@ def _train(specs, folder, progress=None):
     }
 
 
-def _assert_same(a, b):
-    for group in GROUPS:
-        assert set(getattr(a, group)) == set(getattr(b, group))
-        for key, v in getattr(a, group).items():
-            if key != "wall_ms":  # timing, not a result
-                np.testing.assert_array_equal(getattr(b, group)[key], v, err_msg=f"{group}/{key}")
-    for protocol, values in a.metrics.items():
-        for key, v in values.items():
-            if key != "avg_time_ms":
-                assert np.array_equal(b.metrics[protocol][key], v, equal_nan=True), key
-
-
 @pytest.fixture(scope="module")
 def straight():
     return {r.spec: r for r in get_algorithm("reinforce-ap").train(SPECS)}
@@ -77,7 +65,7 @@ def test_killed_population_resumes_bit_for_bit(tmp_path, straight):
     resumed = _train(SPECS[::-1], folder, seen.append)
     assert seen[0] == 2 * 14 and sum(seen) == 2 * 40  # 14 episodes per run were not retrained
     for spec in SPECS:
-        _assert_same(straight[spec], resumed[spec])
+        assert_same_run(straight[spec], resumed[spec])
     assert path.exists()  # the caller removes it once the results are stored
 
 
@@ -90,7 +78,7 @@ def test_kill_after_training_skips_training(tmp_path, straight):
     resumed = _train(SPECS, folder, seen.append)
     assert seen == [2 * 40]
     for spec in SPECS:
-        _assert_same(straight[spec], resumed[spec])
+        assert_same_run(straight[spec], resumed[spec])
 
 
 def test_executor_resumes_and_removes_the_partial_file(tmp_path, straight):
@@ -104,7 +92,7 @@ def test_executor_resumes_and_removes_the_partial_file(tmp_path, straight):
     assert seen[0] == 2 * 14  # the default checkpoint_every is 250: only the resume wrote it
     assert not path.exists() and list(path.parent.iterdir()) == []
     for spec in SPECS:
-        _assert_same(straight[spec], store.load(spec))
+        assert_same_run(straight[spec], store.load(spec))
 
 
 def test_corrupt_partial_file_is_a_clear_error(tmp_path):

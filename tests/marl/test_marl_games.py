@@ -14,22 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
 
 SEEDS = range(5)
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    # Tiny networks: intra-op threads only add overhead on the shared CI cores.
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def greedy_returns(algo: str, game: str, episodes: int, **extra) -> np.ndarray:

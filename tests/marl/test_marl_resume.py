@@ -7,12 +7,12 @@ import functools
 
 import numpy as np
 import pytest
-import torch
 
 from mtsearch.algos import get_algorithm
 from mtsearch.algos.partial import PartialStateError, buffer_dir, discard_partial, partial_path
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
+from tests.resume_checks import assert_same_run
 
 ENV = EnvConfig(n_agents=2, n_targets=3, max_steps=20)
 # The ring (6 episodes) wraps long before the end; targets are copied every 5 episodes.
@@ -32,19 +32,10 @@ CASES = {
     "maven": ({**BUDGET, "envs_per_run": 2}, 5),
     "iql": ({**BUDGET, "game": "two-step"}, 4),
 }
-GROUPS = ("curves", "checkpoints", "final_episodes", "trajectory", "weights")
 
 
 class Kill(KeyboardInterrupt):
     """Stands for the process being killed."""
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def _specs(algo):
@@ -68,18 +59,6 @@ def _train(specs, folder, progress=None):
     every = CASES[specs[0].algo][1]
     results = algo.train(specs, progress=progress, checkpoint_dir=folder, checkpoint_every=every)
     return {r.spec: r for r in results}
-
-
-def _assert_same(a, b):
-    for group in GROUPS:
-        assert set(getattr(a, group)) == set(getattr(b, group)), group
-        for key, v in getattr(a, group).items():
-            if key != "wall_ms":  # timing, not a result
-                np.testing.assert_array_equal(getattr(b, group)[key], v, err_msg=f"{group}/{key}")
-    for protocol, values in a.metrics.items():
-        for key, v in values.items():
-            if key != "avg_time_ms":
-                assert np.array_equal(b.metrics[protocol][key], v, equal_nan=True), key
 
 
 @functools.cache
@@ -110,7 +89,7 @@ def test_killed_population_resumes_bit_for_bit(tmp_path, algo, kill_at, saved_at
     resumed = _train(specs[::-1], tmp_path, seen.append)  # rows are matched by run
     assert seen[0] == 2 * saved_at and sum(seen) == 2 * BUDGET["episodes"]
     for spec in specs:
-        _assert_same(_straight(algo)[spec], resumed[spec])
+        assert_same_run(_straight(algo)[spec], resumed[spec])
     assert path.exists() and not folder.exists()  # trained: the buffer is no longer needed
     discard_partial(tmp_path, [s.key for s in specs])
     assert list(tmp_path.iterdir()) == []
@@ -125,7 +104,7 @@ def test_resume_after_training_skips_training(tmp_path):
     resumed = _train(specs, tmp_path, seen.append)
     assert seen == [2 * BUDGET["episodes"]]
     for spec in specs:
-        _assert_same(_straight("qmix")[spec], resumed[spec])
+        assert_same_run(_straight("qmix")[spec], resumed[spec])
 
 
 def test_discard_removes_the_buffer_folder(tmp_path):

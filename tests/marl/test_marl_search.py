@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.config import EnvConfig
@@ -13,14 +12,6 @@ from mtsearch.runs import RunSpec, RunStore
 
 TINY = dict(episodes=4, batch_size=2, buffer_size=8, checkpoints=2, final_episodes=2)
 ENV = EnvConfig(max_steps=30)
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 @pytest.mark.parametrize("algo", ["iql", "vdn", "qmix", "qtran", "maven", "random", "sweep"])

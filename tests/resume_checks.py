@@ -1,0 +1,20 @@
+"""Shared check of the resume tests: a killed-and-resumed run equals the straight one."""
+
+from __future__ import annotations
+
+import numpy as np
+
+GROUPS = ("curves", "checkpoints", "final_episodes", "trajectory", "weights")
+
+
+def assert_same_run(a, b) -> None:
+    """Every stored array and metric of two RunResults equal, timings aside."""
+    for group in GROUPS:
+        assert set(getattr(a, group)) == set(getattr(b, group)), group
+        for key, v in getattr(a, group).items():
+            if key != "wall_ms":  # timing, not a result
+                np.testing.assert_array_equal(getattr(b, group)[key], v, err_msg=f"{group}/{key}")
+    for protocol, values in a.metrics.items():
+        for key, v in values.items():
+            if key != "avg_time_ms":
+                assert np.array_equal(b.metrics[protocol][key], v, equal_nan=True), key
