@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from mtsearch.algos.registry import population_specs
 from mtsearch.config import EnvConfig
-from mtsearch.validation import check_int, fail, reject_unknown
+from mtsearch.validation import check_int, reject_unknown
 
 
 @dataclass(frozen=True)
@@ -163,11 +164,7 @@ class Heuristic:
         from mtsearch.protocol import CHECKPOINT_STREAM, final_protocol, run_episodes
         from mtsearch.runs import build_result
 
-        specs = list(specs)
-        if not specs or any(s.algo != self.name for s in specs):
-            fail(self.name, "specs", specs, f"a non-empty list of RunSpec with algo {self.name!r}")
-        if len({self.population_key(s) for s in specs}) != 1:
-            fail(self.name, "specs", [s.name for s in specs], "runs with one population_key")
+        specs = population_specs(self, specs)
         cfg = self.config_cls.from_dict(dict(specs[0].algo_config))
         configs, seeds = [s.env for s in specs], [int(s.seed) for s in specs]
         start = time.perf_counter()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+from collections.abc import Iterable
 from typing import Any
 
 from mtsearch.validation import fail
@@ -26,3 +27,16 @@ def get_algorithm(name: str) -> Any:
         fail("algorithm", "name", name, "one of " + ", ".join(repr(n) for n in ALGORITHMS))
     module, _, attr = ALGORITHMS[name].partition(":")
     return getattr(importlib.import_module(module), attr)
+
+
+def population_specs(algorithm: Any, specs: Iterable[Any]) -> list[Any]:
+    """`specs` as a list, checked to be one non-empty population of `algorithm` (its train())."""
+    specs = list(specs)
+    if not specs:
+        fail(algorithm.name, "specs", specs, "a non-empty list of RunSpec")
+    for s in specs:
+        if s.algo != algorithm.name:
+            fail(algorithm.name, "spec.algo", s.algo, repr(algorithm.name))
+    if len({algorithm.population_key(s) for s in specs}) != 1:
+        fail(algorithm.name, "specs", [s.name for s in specs], "runs with one population_key")
+    return specs

@@ -41,6 +41,7 @@ from mtsearch.algos.policy import (
     input_dim,
     new_records,
 )
+from mtsearch.algos.registry import population_specs
 from mtsearch.algos.selection import SELECTIONS, Selector
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import (
@@ -287,15 +288,7 @@ class Reinforce:
         training episodes and once trained, and a call with the same specs resumes from it;
         the caller removes it (`partial.discard_partial`) once the results are stored.
         """
-        specs = list(specs)
-        if not specs:
-            fail(self.name, "specs", specs, "a non-empty list of RunSpec")
-        keys = {self.population_key(s) for s in specs}
-        if len(keys) != 1:
-            fail(self.name, "specs", [s.name for s in specs], "runs with one population_key")
-        for s in specs:
-            if s.algo != self.name:
-                fail(self.name, "spec.algo", s.algo, repr(self.name))
+        specs = population_specs(self, specs)
         configs = [self.config_cls.from_dict(dict(s.algo_config)) for s in specs]
         trainer = PopulationTrainer(
             [s.env for s in specs],

@@ -30,6 +30,7 @@ from mtsearch.algos.partial import (
     partial_path,
     save_partial,
 )
+from mtsearch.algos.registry import population_specs
 from mtsearch.protocol import EPISODE_KEYS
 from mtsearch.runs import typed_episodes
 from mtsearch.validation import check_int, fail
@@ -142,14 +143,7 @@ class QAlgorithm:
         training episodes and once trained, and a call with the same specs resumes from it;
         the caller removes it (`partial.discard_partial`) once the results are stored.
         """
-        specs = list(specs)
-        if not specs:
-            fail(self.name, "specs", specs, "a non-empty list of RunSpec")
-        for s in specs:
-            if s.algo != self.name:
-                fail(self.name, "spec.algo", s.algo, repr(self.name))
-        if len({self.population_key(s) for s in specs}) != 1:
-            fail(self.name, "specs", [s.name for s in specs], "runs with one population_key")
+        specs = population_specs(self, specs)
         check_int(self.name, "checkpoint_every", checkpoint_every, 1)
         if checkpoint_dir is not None and len({s.key for s in specs}) != len(specs):
             fail(self.name, "specs", [s.name for s in specs], "distinct runs to checkpoint")
