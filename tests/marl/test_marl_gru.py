@@ -3,23 +3,27 @@
 import pytest
 import torch
 
+from mtsearch.algos.marl import gru
 from mtsearch.algos.marl.agent import gru_cell
 from mtsearch.algos.marl.gru import GRUSequence, gru_sequence
 
 
 def _inputs(k, t, rows, hd, dtype, seed=0):
-    """gi, W_hh, b_hh, h0; weights at GRUCell's init scale (larger ones make 401 steps chaotic)."""
+    """a, W_ih, b_ih, W_hh, b_hh; weights at GRUCell's init scale (larger ones make 401 steps
+    chaotic)."""
     g = torch.Generator().manual_seed(seed)
-    shapes = ((k, t, rows, 3 * hd), (k, hd, 3 * hd), (k, 1, 3 * hd), (k, rows, hd))
-    scales = (1.0, hd**-0.5, hd**-0.5, 0.5)
+    shapes = ((k, t, rows, hd), (k, hd, 3 * hd), (k, 1, 3 * hd), (k, hd, 3 * hd), (k, 1, 3 * hd))
+    scales = (1.0, hd**-0.5, hd**-0.5, hd**-0.5, hd**-0.5)
     return [
         (torch.randn(s, generator=g, dtype=dtype) * c).requires_grad_()
         for s, c in zip(shapes, scales, strict=True)
     ]
 
 
-def _stepwise(gi, w_hh, b_hh, h0):
-    p, h, hs = {"rnn_h.w": w_hh, "rnn_h.b": b_hh}, h0, []
+def _stepwise(a, w_ih, b_ih, w_hh, b_hh):
+    p = {"rnn_h.w": w_hh, "rnn_h.b": b_hh}
+    gi = torch.baddbmm(b_ih, a.flatten(1, 2), w_ih).reshape(*a.shape[:-1], -1)
+    h, hs = a.new_zeros(a.shape[0], a.shape[2], w_hh.shape[1]), []
     for gi_t in gi.unbind(1):
         h = gru_cell(p, gi_t, h)
         hs.append(h)
@@ -27,9 +31,10 @@ def _stepwise(gi, w_hh, b_hh, h0):
 
 
 @pytest.mark.parametrize("fused", [True, False])
-def test_backward_passes_gradcheck_in_float64(fused):
+def test_backward_passes_gradcheck_in_float64(fused, monkeypatch):
+    monkeypatch.setattr(gru, "_CHUNK_ROWS", 6)  # chunks of 2 steps and a last one of 1
     args = _inputs(2, 5, 3, 4, torch.float64)
-    assert torch.autograd.gradcheck(lambda *a: GRUSequence.apply(*a, fused), args)
+    assert torch.autograd.gradcheck(lambda *a: GRUSequence.apply(*a, fused, None)[0], args)
 
 
 @pytest.mark.parametrize("fused", [True, False])
@@ -38,21 +43,38 @@ def test_matches_autograd_of_the_step_cell_on_a_realistic_shape(fused):
     d_out = torch.randn(2, 401, 96, 64, generator=torch.Generator().manual_seed(1))
     ref = _stepwise(*args)
     ref_grads = torch.autograd.grad(ref, args, d_out)
-    out = gru_sequence(*args, fused=fused)
+    out, _ = gru_sequence(args[0], args[1:], fused=fused)
     grads = torch.autograd.grad(out, args, d_out)
     torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
-    for name, g, r in zip(("gi", "w_hh", "b_hh", "h0"), grads, ref_grads, strict=True):
+    names = ("a", "w_ih", "b_ih", "w_hh", "b_hh")
+    for name, g, r in zip(names, grads, ref_grads, strict=True):
         scale = r.abs().max().item()
         torch.testing.assert_close(g / scale, r / scale, rtol=0, atol=2e-5, msg=name)
+
+
+def test_target_sets_ride_along_without_changing_the_online_sets():
+    args = _inputs(3, 40, 7, 8, torch.float32, seed=2)
+    target = [v.detach() * 1.5 for v in _inputs(3, 40, 7, 8, torch.float32, seed=4)]
+    d_out = torch.randn(3, 40, 7, 8, generator=torch.Generator().manual_seed(3))
+    alone, _ = gru_sequence(args[0], args[1:])
+    both, hidden_target = gru_sequence(args[0], args[1:], (target[0], target[1:]))
+    # The stacked matmuls may pick other kernels than the online sets alone: float rounding.
+    torch.testing.assert_close(both, alone, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(hidden_target, _stepwise(*target), rtol=1e-5, atol=1e-6)
+    assert not hidden_target.requires_grad
+    g_alone = torch.autograd.grad(alone, args, d_out)
+    g_both = torch.autograd.grad(both, args, d_out)
+    for g, r in zip(g_both, g_alone, strict=True):
+        torch.testing.assert_close(g, r, rtol=1e-5, atol=1e-6)
 
 
 def test_numba_and_torch_backward_agree_and_no_grad_forward_matches():
     args = _inputs(3, 40, 7, 8, torch.float32, seed=2)
     d_out = torch.randn(3, 40, 7, 8, generator=torch.Generator().manual_seed(3))
-    fused = torch.autograd.grad(gru_sequence(*args, fused=True), args, d_out)
-    plain = torch.autograd.grad(gru_sequence(*args, fused=False), args, d_out)
+    fused = torch.autograd.grad(gru_sequence(args[0], args[1:], fused=True)[0], args, d_out)
+    plain = torch.autograd.grad(gru_sequence(args[0], args[1:], fused=False)[0], args, d_out)
     for g, p in zip(fused, plain, strict=True):
         torch.testing.assert_close(g, p, rtol=1e-5, atol=1e-6)
     with torch.no_grad():
-        forward_only = gru_sequence(*args)
+        forward_only, _ = gru_sequence(args[0], args[1:])
     torch.testing.assert_close(forward_only, _stepwise(*args).detach(), rtol=1e-5, atol=1e-6)

@@ -109,16 +109,35 @@ class RNNAgent:
         return self._out(p, h, head_w), h
 
     def sequence(
-        self, p: Params, x: torch.Tensor, head_w: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Whole episodes: x [K, T, R, in] → q [K, T, R, A], hidden states [K, T, R, H].
+        self,
+        p: Params,
+        x: torch.Tensor,
+        head_w: torch.Tensor | None = None,
+        target: tuple[Params, torch.Tensor | None] | None = None,
+    ) -> tuple[tuple[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor] | None]:
+        """Whole episodes: x [K, T, R, in] → (q [K, T, R, A], hidden states [K, T, R, H]); with
+        target = (target params, their head weights) also the target network's, gradient-free.
 
-        The input projections of all steps are one matmul; the recurrence is one fused op.
+        fc1 of all steps is one matmul; the input projection and the recurrence of both
+        networks are one fused op.
         """
-        k, _, r, _ = x.shape
-        gi = linear(p, "rnn_in", torch.relu(linear(p, "fc1", x)))
-        h0 = x.new_zeros(k, r, self.hidden_dim)
-        hidden = gru_sequence(gi, p["rnn_h.w"], p["rnn_h.b"], h0)
+        a = torch.relu(linear(p, "fc1", x))
+        if target is None:
+            hidden, _ = gru_sequence(a, self._rnn(p))
+            return (self._seq_out(p, hidden, head_w), hidden), None
+        p_t, head_w_t = target
+        with torch.no_grad():
+            a_t = torch.relu(linear(p_t, "fc1", x))
+        hidden, hidden_t = gru_sequence(a, self._rnn(p), (a_t, self._rnn(p_t)))
+        with torch.no_grad():
+            q_t = self._seq_out(p_t, hidden_t, head_w_t)
+        return (self._seq_out(p, hidden, head_w), hidden), (q_t, hidden_t)
+
+    @staticmethod
+    def _rnn(p: Params) -> tuple[torch.Tensor, ...]:
+        return p["rnn_in.w"], p["rnn_in.b"], p["rnn_h.w"], p["rnn_h.b"]
+
+    def _seq_out(self, p: Params, hidden: torch.Tensor, head_w: torch.Tensor | None):
         if head_w is None:
-            return linear(p, "fc2", hidden), hidden
-        return torch.einsum("krah,ktrh->ktra", head_w, hidden), hidden
+            return linear(p, "fc2", hidden)
+        return torch.einsum("krah,ktrh->ktra", head_w, hidden)

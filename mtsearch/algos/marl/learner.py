@@ -83,17 +83,16 @@ class QLearner:
         p_t = {n: v[runs] for n, v in self.target.items()}
         k, bt, t1, n, _ = batch.obs.shape
         last = torch.cat([torch.full_like(batch.actions[:, :, :1], -1), batch.actions], dim=2)
-        x = self.controller.inputs(batch.obs, last)  # [K, Bt, T+1, N, in]
-        x = x.permute(0, 2, 1, 3, 4).reshape(k, t1, bt * n, -1)
+        # Built step-major ([K, T+1, Bt, N, in]): the recurrence walks the step axis.
+        x = self.controller.inputs(batch.obs.transpose(1, 2), last.transpose(1, 2))
+        x = x.reshape(k, t1, bt * n, -1)
         head_w = head_w_t = None
         if self.noise_dim:
             head_in = self.controller.head_input(batch.noise, self.noise_dim)
             head_w = self.agent.head_weights(p, head_in).flatten(1, 2)
             with torch.no_grad():
                 head_w_t = self.agent.head_weights(p_t, head_in).flatten(1, 2)
-        q, hidden = self.agent.sequence(p, x, head_w)
-        with torch.no_grad():
-            q_t, hidden_t = self.agent.sequence(p_t, x, head_w_t)
+        (q, hidden), (q_t, hidden_t) = self.agent.sequence(p, x, head_w, (p_t, head_w_t))
 
         def per_episode(v: torch.Tensor) -> torch.Tensor:
             return v.reshape(k, t1, bt, n, -1).permute(0, 2, 1, 3, 4)

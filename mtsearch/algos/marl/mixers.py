@@ -97,6 +97,10 @@ class VDNMixer(NoMixer):
         return masked_mean((q_tot - y) ** 2, batch.mask)
 
 
+# QMIX layers that read the state (one matmul on their stacked weights).
+_STATE_LAYERS = ("hyper_w1.0", "hyper_wf.0", "V.0", "hyper_b1")
+
+
 class QMixer(VDNMixer):
     """QMIX: monotonic mixing, hypernetwork weights |W(s)|, ELU hidden layer, V(s) bias."""
 
@@ -122,13 +126,18 @@ class QMixer(VDNMixer):
         """q [K, Bt, T, N], state [K, Bt, T, S] → Q_tot [K, Bt, T]."""
         k, bt, t, n = q.shape
         s = self.mixer_state(state, batch).reshape(k, bt * t, -1)
-        rows = k * bt * t
-        w1 = _mlp(p, "hyper_w1", s, 2).abs().reshape(rows, n, self.embed)
-        b1 = linear(p, "hyper_b1", s).reshape(rows, 1, self.embed)
-        hidden = F.elu(torch.bmm(q.reshape(rows, 1, n), w1) + b1)
-        w_final = _mlp(p, "hyper_wf", s, 2).abs().reshape(rows, self.embed, 1)
-        v = _mlp(p, "V", s, 2).reshape(rows, 1, 1)
-        return (torch.bmm(hidden, w_final) + v).reshape(k, bt, t)
+        first = torch.baddbmm(
+            torch.cat([p[f"{m}.b"] for m in _STATE_LAYERS], -1),
+            s,
+            torch.cat([p[f"{m}.w"] for m in _STATE_LAYERS], -1),
+        )
+        h_w1, h_wf, h_v, b1 = first.split([self.hyper, self.hyper, self.embed, self.embed], -1)
+        w1 = linear(p, "hyper_w1.1", torch.relu(h_w1)).abs().reshape(k, bt * t, n, self.embed)
+        w_final = linear(p, "hyper_wf.1", torch.relu(h_wf)).abs()
+        v = linear(p, "V.1", torch.relu(h_v)).squeeze(-1)
+        # N and E are tiny: broadcast products beat one 1×N·N×E matmul per row.
+        hidden = F.elu((q.reshape(k, bt * t, n, 1) * w1).sum(-2) + b1)
+        return ((hidden * w_final).sum(-1) + v).reshape(k, bt, t)
 
 
 class QTranBase:
