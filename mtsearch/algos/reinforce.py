@@ -494,24 +494,25 @@ class PopulationTrainer:
         acts = np.zeros((k, t_max, n), dtype=np.int64)
         rewards = np.zeros((k, t_max))
         probs = np.zeros((k, n, self.n_act))
+        reward = np.empty(k)
         last = np.full((k, n), -1, dtype=np.int64)
         h = None if self.fast else self.stack.initial_hidden(n)
-        active = ~np.asarray(self.env.done)
+        done = self.env.done  # a live view
+        active = ~done
         t = 0
         with torch.no_grad():
-            while active.any() and t < t_max:
+            while t < t_max and active.any():
                 fill_inputs(obs, last, active, xs[:, t])
                 if self.fast:
                     self.stack.rollout_probs(xs[:, t], active, self.rec, t, probs)
                 else:
                     logits, h = self.stack.step(torch.from_numpy(xs[:, t]).to(dev), h)
                     probs = torch.softmax(logits, dim=-1).cpu().numpy()
-                actions = self.selector(probs, eps, active)
-                acts[:, t] = actions
-                obs, reward, _, _, _ = self.env.step(actions)
+                last = self.selector(probs, eps, active)
+                acts[:, t] = last
+                self.env.step_into(last, obs, reward)
                 rewards[:, t] = reward
-                last = actions
-                active = ~np.asarray(self.env.done)
+                np.logical_not(done, out=active)
                 t += 1
         lengths = np.asarray(self.env.t, dtype=np.int64).copy()
         returns = np.empty((k, t_max))

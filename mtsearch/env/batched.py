@@ -175,6 +175,33 @@ class BatchedSearchEnv:
         self._obs_shape = (n_batch, n, K.observation_dim(n))
         self._all = np.ones(n_batch, dtype=np.bool_)
         self._started = False
+        # The step kernels' arguments between the actions and the outputs: buffers that are
+        # only ever updated in place, so the tuple is built once.
+        self._state = (
+            self._params,
+            self._pidx,
+            self._yaw,
+            self.max_steps,
+            self._rng,
+            self._agent_pos,
+            self._heading,
+            self._hcos,
+            self._hsin,
+            self._found,
+            self._found_step,
+            self._t,
+            self._done,
+            self._terminated,
+            self._truncated,
+            self._sensor,
+            self._odor,
+            self._live,
+            self._live_xy,
+            self._n_live,
+            self._rings,
+            self._push,
+        )
+        self._scratch: tuple[np.ndarray, ...] | None = None  # step_into's unused outputs
 
     @staticmethod
     def _configs(config: Any, num_envs: Any) -> list[EnvConfig]:
@@ -253,9 +280,6 @@ class BatchedSearchEnv:
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Apply actions [B, N] (ints in [0, n_actions)); returns obs, reward, terminated,
         truncated, info (reward_components, sensor, odor)."""
-        if not self._started:
-            raise RuntimeError(f"{_OWNER}.step called before reset()")
-        acts = self._check_actions(actions)
         # The kernel writes the per-step outputs straight into fresh arrays the caller owns,
         # so nothing is copied out of internal buffers (observe() recomputes obs from state).
         obs = np.empty(self._obs_shape)
@@ -263,48 +287,38 @@ class BatchedSearchEnv:
         comps = np.empty((self.num_envs, K.N_COMPONENTS))
         sensor = np.empty((self.num_envs, self.n_agents))
         odor = np.empty((self.num_envs, self.n_agents))
-        args = (
-            acts,
-            self._params,
-            self._pidx,
-            self._yaw,
-            self.max_steps,
-            self._rng,
-            self._agent_pos,
-            self._heading,
-            self._hcos,
-            self._hsin,
-            self._found,
-            self._found_step,
-            self._t,
-            self._done,
-            self._terminated,
-            self._truncated,
-            self._sensor,
-            self._odor,
-            self._live,
-            self._live_xy,
-            self._n_live,
-            self._rings,
-            self._push,
-            reward,
-            comps,
-            obs,
-            sensor,
-            odor,
-        )
-        if self.threads > 1:
-            valid = K.step_kernel_parallel(self.threads, self.n_actions, *args)
-        else:
-            valid = K.step_checked(self.n_actions, *args)
-        if not valid:
-            raise self._bad_actions(actions)
+        self._step(actions, obs, reward, comps, sensor, odor)
         info = {
             "reward_components": {name: comps[:, k] for k, name in enumerate(K.COMPONENTS)},
             "sensor": sensor,
             "odor": odor,
         }
         return obs, reward, self._terminated.copy(), self._truncated.copy(), info
+
+    def step_into(self, actions: Any, obs: np.ndarray, reward: np.ndarray) -> None:
+        """step() for a training loop: obs [B, N, D] and reward [B] (float64, C-contiguous)
+        are written into the caller's arrays, and no info is built; flags are in `done`."""
+        if obs.shape != self._obs_shape or obs.dtype != np.float64 or not obs.flags.c_contiguous:
+            raise _bad("step_into.obs", obs, f"a C-contiguous float64 array {self._obs_shape}")
+        if reward.shape != (self.num_envs,) or reward.dtype != np.float64:
+            raise _bad("step_into.reward", reward, f"a float64 array ({self.num_envs},)")
+        if self._scratch is None:
+            b, n = self.num_envs, self.n_agents
+            self._scratch = (np.empty((b, K.N_COMPONENTS)), np.empty((b, n)), np.empty((b, n)))
+        self._step(actions, obs, reward, *self._scratch)
+
+    def _step(self, actions, obs, reward, comps, sensor, odor) -> None:
+        """The one kernel call of step() and step_into(), into the given output arrays."""
+        if not self._started:
+            raise RuntimeError(f"{_OWNER}.step called before reset()")
+        acts = self._check_actions(actions)
+        args = (acts, *self._state, reward, comps, obs, sensor, odor)
+        if self.threads > 1:
+            valid = K.step_kernel_parallel(self.threads, self.n_actions, *args)
+        else:
+            valid = K.step_checked(self.n_actions, *args)
+        if not valid:
+            raise self._bad_actions(actions)
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         """actions as a C-contiguous int64 [B, N] array; their range is checked by the kernel."""

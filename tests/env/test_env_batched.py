@@ -224,3 +224,33 @@ def test_threads_give_the_same_numbers():
     assert many.done.all()
     with pytest.raises(ValueError, match=r"BatchedSearchEnv\.threads"):
         BatchedSearchEnv(cfg, 2, threads=0)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_step_into_matches_step(threads):
+    cfg = EnvConfig(max_steps=40)
+    ref, lean = (BatchedSearchEnv(cfg, 4, seed=7, threads=threads) for _ in range(2))
+    obs_ref, obs = ref.reset(), lean.reset()
+    reward = np.empty(4)
+    rng = np.random.default_rng(0)
+    for _ in range(45):
+        acts = rng.integers(0, 3, (4, 3))
+        obs_ref, r_ref, term, trunc, _ = ref.step(acts)
+        lean.step_into(acts, obs, reward)
+        np.testing.assert_array_equal(obs, obs_ref)
+        np.testing.assert_array_equal(reward, r_ref)
+        np.testing.assert_array_equal(lean.terminated, term)
+        np.testing.assert_array_equal(lean.truncated, trunc)
+    assert lean.done.all()
+
+
+def test_step_into_rejects_bad_outputs():
+    env = BatchedSearchEnv(EnvConfig(), 2, seed=0)
+    obs, reward = env.reset(), np.empty(2)
+    acts = np.zeros((2, 3), np.int64)
+    with pytest.raises(ValueError, match=r"step_into\.obs"):
+        env.step_into(acts, obs.astype(np.float32), reward)
+    with pytest.raises(ValueError, match=r"step_into\.reward"):
+        env.step_into(acts, obs, np.empty(3))
+    with pytest.raises(ValueError, match=r"step\.actions"):
+        env.step_into(np.full((2, 3), 9), obs, reward)
