@@ -1,7 +1,8 @@
 """Environment throughput: numba kernels vs the Python reference, and JIT compile times.
 
 Throughput is timed in CPU time of the benchmark thread (time.thread_time), so other load on
-a shared machine does not count; on an idle machine it equals wall time. Single thread.
+a shared machine does not count; on an idle machine it equals wall time. One thread, plus one
+wall-clock row with the batch split over every core of the machine (BatchedSearchEnv threads).
 """
 
 from __future__ import annotations
@@ -43,13 +44,15 @@ def _actions(n_batch: int, n_agents: int, steps: int) -> np.ndarray:
     return np.random.default_rng(0).integers(0, 3, (steps, n_batch, n_agents))
 
 
-def kernel_rate(config: EnvConfig, n_batch: int, seconds: float) -> float:
-    """Agent-steps per CPU second of BatchedSearchEnv.step (random actions).
+def kernel_rate(config: EnvConfig, n_batch: int, seconds: float, threads: int = 1) -> float:
+    """Agent-steps per CPU second of BatchedSearchEnv.step (random actions); with threads > 1
+    per wall-clock second, since the other threads' time is not the caller's.
 
     Finished envs are restarted after each step outside the timed part, so every timed
     env-step is a real one (a done env's no-op step would flatter the rate).
     """
-    env = BatchedSearchEnv(config, n_batch, seed=0)
+    clock = time.thread_time if threads == 1 else time.perf_counter
+    env = BatchedSearchEnv(config, n_batch, seed=0, threads=threads)
     acts = _actions(n_batch, config.n_agents, 256)
     env.reset()
     env.step(acts[0])
@@ -58,9 +61,9 @@ def kernel_rate(config: EnvConfig, n_batch: int, seconds: float) -> float:
     busy = 0.0
     while busy < seconds:
         for k in range(len(acts)):
-            t0 = time.thread_time()
+            t0 = clock()
             env.step(acts[k])
-            busy += time.thread_time() - t0
+            busy += clock() - t0
             steps += 1
             if env.done.any():
                 env.reset(env.done.copy())
@@ -111,14 +114,19 @@ def compile_seconds() -> tuple[float, float]:
 def run(seconds: float = 1.5) -> dict:
     config = EnvConfig()
     rates = {b: kernel_rate(config, b, seconds) for b in BATCH_SIZES}
+    cores = os.cpu_count() or 1
+    top_b = BATCH_SIZES[-1]
+    all_cores = kernel_rate(config, top_b, seconds, threads=cores)
     ref = reference_rate(config, seconds)
     cold, warm = compile_seconds()
     rows = []
     for b in BATCH_SIZES:
         rows.append([f"step() agent-steps/s, B={b}", rates[b], "1/s"])
+    rows.append([f"step() agent-steps/s, B={top_b}, {cores} threads (wall)", all_cores, "1/s"])
     rows.append(["reference agent-steps/s", ref, "1/s"])
     for b in BATCH_SIZES:
         rows.append([f"ratio kernel/reference, B={b}", rates[b] / ref, "x"])
+    rows.append([f"ratio kernel/reference, B={top_b}, {cores} threads", all_cores / ref, "x"])
     rows.append(["JIT compile, cold cache", cold, "s"])
     rows.append(["JIT compile, warm cache", warm, "s"])
     top = rates[BATCH_SIZES[-1]]
@@ -128,12 +136,14 @@ def run(seconds: float = 1.5) -> dict:
         "agent_steps_per_s": {str(b): rates[b] for b in BATCH_SIZES},
         "reference_agent_steps_per_s": ref,
         "ratio": {str(b): rates[b] / ref for b in BATCH_SIZES},
+        "all_cores": {"threads": cores, "agent_steps_per_s": all_cores, "ratio": all_cores / ref},
         "compile_s": {"cold": cold, "warm": warm},
         "goal": {
             "agent_steps_per_s_at_1024": GOAL_AGENT_STEPS,
             "ratio": GOAL_RATIO,
             "met_rate": bool(top >= GOAL_AGENT_STEPS),
             "met_ratio": bool(top / ref >= GOAL_RATIO),
+            "met_ratio_all_cores": bool(all_cores / ref >= GOAL_RATIO),
         },
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
         "rows": rows,
