@@ -211,7 +211,10 @@ def build_report(
     for sec in SECTIONS:
         if sec in sections:
             c = verdict_counts(sections[sec]["checks"])
-            lines.append(_count_row(sec, c, "run"))
+            n_out = len(sections[sec].get("not_run", []))
+            n_cells = n_out + len(sections[sec]["cells"])
+            status = f"partly run: {n_out} of {n_cells} cells not trained yet" if n_out else "run"
+            lines.append(_count_row(sec, c, status))
         else:
             lines.append(f"| {sec} | – | – | – | not run under this profile: cannot be judged |")
     lines.append(_count_row("all", counts, ""))

@@ -145,3 +145,17 @@ def test_rerun_trains_nothing_and_reads_the_store(fake_results):
         for r in runs
     ]
     assert best.spec.seed == runs[int(np.argmax([s[0] * 1000 + s[1] for s in score]))].spec.seed
+
+
+def test_partly_trained_section_is_marked_in_the_summary(tmp_path):
+    store = RunStore(tmp_path / "runs")
+    cells = section_cells("5.4", QUICK, 2)
+    for cell in cells:
+        if cell.where["algo"] in ("random", "sweep"):
+            for spec in cell.specs:
+                store.save(fake_result(spec))
+    res = run_section("5.4", "quick", results_dir=tmp_path, seeds=2, algos=["random", "sweep"])
+    assert len(res.cells) == 2 and len(res.not_run) == len(cells) - 2
+    text = build_report(tmp_path, "quick")
+    assert f"| 5.4 | 0 | 0 | {len(res.checks)} | partly run: 6 of 8 cells not trained yet |" in text
+    assert "**Not trained yet**" in text and "`make reproduce SECTION=5.4` trains them" in text
