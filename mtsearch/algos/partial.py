@@ -47,10 +47,17 @@ def buffer_dir(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -
     return Path(checkpoint_dir) / f"{task_id(members)}.buffer"
 
 
+def buffered_partial_path(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> Path:
+    """Partial file of a task that also keeps a buffer folder: named after that folder, so git
+    ignores both (the file cannot resume without the folder, which stays on its machine)."""
+    return Path(checkpoint_dir) / f"{task_id(members)}.buffer.npz"
+
+
 def discard_partial(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> None:
-    """Remove a task's partial file and buffer folder (once its results are safe elsewhere);
+    """Remove a task's partial files and buffer folder (once its results are safe elsewhere);
     none is fine."""
     partial_path(checkpoint_dir, members).unlink(missing_ok=True)
+    buffered_partial_path(checkpoint_dir, members).unlink(missing_ok=True)
     shutil.rmtree(buffer_dir(checkpoint_dir, members), ignore_errors=True)
 
 

@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from mtsearch.algos import get_algorithm
-from mtsearch.algos.partial import PartialStateError, buffer_dir, discard_partial, partial_path
+from mtsearch.algos.partial import (
+    PartialStateError,
+    buffer_dir,
+    buffered_partial_path,
+    discard_partial,
+)
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
 from tests.resume_checks import assert_same_run
@@ -80,7 +85,7 @@ def test_killed_population_resumes_bit_for_bit(tmp_path, algo, kill_at, saved_at
     specs = _specs(algo)
     with pytest.raises(Kill):
         _train(specs, tmp_path, _kill_after(kill_at))
-    path = partial_path(tmp_path, [s.key for s in specs])
+    path = buffered_partial_path(tmp_path, [s.key for s in specs])
     with np.load(path) as data:
         assert f'"episode": {saved_at}' in str(data["__meta__"])  # the last save before the kill
     folder = buffer_dir(tmp_path, [s.key for s in specs])
@@ -112,7 +117,7 @@ def test_discard_removes_the_buffer_folder(tmp_path):
     with pytest.raises(Kill):
         _train(specs, tmp_path, _kill_after(5))
     keys = [s.key for s in specs]
-    assert partial_path(tmp_path, keys).exists() and buffer_dir(tmp_path, keys).is_dir()
+    assert buffered_partial_path(tmp_path, keys).exists() and buffer_dir(tmp_path, keys).is_dir()
     discard_partial(tmp_path, keys)
     assert list(tmp_path.iterdir()) == []
 
@@ -130,7 +135,7 @@ def test_corrupt_partial_and_buffer_are_clear_errors(tmp_path):
     ring.write_bytes(b"not a ring")
     with pytest.raises(PartialStateError, match=f"{ring}: missing or not a ring file"):
         _train(specs, tmp_path)
-    path = partial_path(tmp_path, keys)
+    path = buffered_partial_path(tmp_path, keys)
     path.write_bytes(b"not a zip file")
     with pytest.raises(PartialStateError, match=f"{path}: corrupt"):
         _train(specs, tmp_path)
@@ -143,7 +148,7 @@ def test_partial_of_other_runs_is_a_clear_error(tmp_path):
     with pytest.raises(Kill):
         _train(specs, tmp_path, _kill_after(5))
     other = [specs[0], specs[1].replace(seed=9)]
-    target = partial_path(tmp_path, [s.key for s in other])
-    partial_path(tmp_path, keys).rename(target)
+    target = buffered_partial_path(tmp_path, [s.key for s in other])
+    buffered_partial_path(tmp_path, keys).rename(target)
     with pytest.raises(PartialStateError, match=f"{target}: its runs .* are not this task"):
         _train(other, tmp_path)

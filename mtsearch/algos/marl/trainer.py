@@ -26,8 +26,8 @@ from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
     buffer_dir,
+    buffered_partial_path,
     load_partial,
-    partial_path,
     save_partial,
 )
 from mtsearch.algos.registry import population_specs
@@ -178,7 +178,7 @@ class QTrainer:
         self.checkpoint_every = checkpoint_every
         self.partial = self.buffer_dir = None
         if checkpoint_dir is not None:
-            self.partial = partial_path(checkpoint_dir, self.members)
+            self.partial = buffered_partial_path(checkpoint_dir, self.members)
             self.buffer_dir = buffer_dir(checkpoint_dir, self.members)
         self.envs = [self._make_env(TRAIN_STREAM + e) for e in range(cfg.envs_per_run)]
         env = self.envs[0]
