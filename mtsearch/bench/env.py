@@ -94,6 +94,11 @@ def reference_rate(config: EnvConfig, seconds: float) -> float:
     return steps * config.n_agents / busy
 
 
+def _range(kernel: list[float], ref: np.ndarray) -> list[float]:
+    r = np.array(kernel) / ref
+    return [float(r.min()), float(r.max())]
+
+
 def compile_seconds() -> tuple[float, float]:
     """Import + first calls in a fresh interpreter: cold (empty numba cache), then warm."""
     with tempfile.TemporaryDirectory() as cache:
@@ -111,13 +116,24 @@ def compile_seconds() -> tuple[float, float]:
     return times[0], times[1]
 
 
-def run(seconds: float = 1.5) -> dict:
+def run(seconds: float = 1.5, rounds: int = 5) -> dict:
+    """Kernel and reference timed in alternating rounds; rates and ratios are medians over
+    rounds, so a slow spell of a shared machine hits both sides of a ratio alike."""
     config = EnvConfig()
-    rates = {b: kernel_rate(config, b, seconds) for b in BATCH_SIZES}
     cores = os.cpu_count() or 1
     top_b = BATCH_SIZES[-1]
-    all_cores = kernel_rate(config, top_b, seconds, threads=cores)
-    ref = reference_rate(config, seconds)
+    part = seconds / rounds
+    keys = (*BATCH_SIZES, "all")
+    per_round: dict = {k: [] for k in (*keys, "ref")}
+    for _ in range(rounds):
+        for b in BATCH_SIZES:
+            per_round[b].append(kernel_rate(config, b, part))
+        per_round["all"].append(kernel_rate(config, top_b, part, threads=cores))
+        per_round["ref"].append(reference_rate(config, part))
+    ref_rounds = np.array(per_round["ref"])
+    median = {k: float(np.median(v)) for k, v in per_round.items()}
+    ratio = {k: float(np.median(np.array(per_round[k]) / ref_rounds)) for k in keys}
+    rates, ref, all_cores = {b: median[b] for b in BATCH_SIZES}, median["ref"], median["all"]
     cold, warm = compile_seconds()
     rows = []
     for b in BATCH_SIZES:
@@ -125,8 +141,8 @@ def run(seconds: float = 1.5) -> dict:
     rows.append([f"step() agent-steps/s, B={top_b}, {cores} threads (wall)", all_cores, "1/s"])
     rows.append(["reference agent-steps/s", ref, "1/s"])
     for b in BATCH_SIZES:
-        rows.append([f"ratio kernel/reference, B={b}", rates[b] / ref, "x"])
-    rows.append([f"ratio kernel/reference, B={top_b}, {cores} threads", all_cores / ref, "x"])
+        rows.append([f"ratio kernel/reference, B={b}", ratio[b], "x"])
+    rows.append([f"ratio kernel/reference, B={top_b}, {cores} threads", ratio["all"], "x"])
     rows.append(["JIT compile, cold cache", cold, "s"])
     rows.append(["JIT compile, warm cache", warm, "s"])
     top = rates[BATCH_SIZES[-1]]
@@ -135,15 +151,16 @@ def run(seconds: float = 1.5) -> dict:
         "timer": "thread CPU time; compile times are wall time of a fresh interpreter",
         "agent_steps_per_s": {str(b): rates[b] for b in BATCH_SIZES},
         "reference_agent_steps_per_s": ref,
-        "ratio": {str(b): rates[b] / ref for b in BATCH_SIZES},
-        "all_cores": {"threads": cores, "agent_steps_per_s": all_cores, "ratio": all_cores / ref},
+        "ratio": {str(b): ratio[b] for b in BATCH_SIZES},
+        "all_cores": {"threads": cores, "agent_steps_per_s": all_cores, "ratio": ratio["all"]},
+        "rounds": {"count": rounds, "ratio_range_1024": _range(per_round[top_b], ref_rounds)},
         "compile_s": {"cold": cold, "warm": warm},
         "goal": {
             "agent_steps_per_s_at_1024": GOAL_AGENT_STEPS,
             "ratio": GOAL_RATIO,
             "met_rate": bool(top >= GOAL_AGENT_STEPS),
-            "met_ratio": bool(top / ref >= GOAL_RATIO),
-            "met_ratio_all_cores": bool(all_cores / ref >= GOAL_RATIO),
+            "met_ratio": bool(ratio[top_b] >= GOAL_RATIO),
+            "met_ratio_all_cores": bool(ratio["all"] >= GOAL_RATIO),
         },
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
         "rows": rows,

@@ -152,10 +152,11 @@ class BatchedSearchEnv:
         )
         self._rng = new_streams(seeds, streams)
 
-        self._agent_pos = np.zeros((n_batch, n, 2))
-        self._heading = np.zeros((n_batch, n))
-        self._hcos = np.zeros((n_batch, n))
-        self._hsin = np.zeros((n_batch, n))
+        # Agent state with the batch innermost (kernels.py); agent_pos and heading view into it.
+        self._agents = np.zeros((K.N_PLANES, n, n_batch))
+        self._agent_pos = self._agents[K.A_X : K.A_Y + 1].transpose(2, 1, 0)
+        self._heading = self._agents[K.A_PHI].T
+        self._envp = np.ascontiguousarray(self._params[self._pidx][:, K.ENV_COLUMNS].T)
         self._target_pos = np.zeros((n_batch, m, 2))
         self._found = np.zeros((n_batch, m), dtype=np.bool_)
         self._found_step = np.full((n_batch, m), -1, dtype=np.int64)
@@ -172,6 +173,8 @@ class BatchedSearchEnv:
         self._n_live = np.zeros(n_batch, dtype=np.int64)
         self._rings = np.zeros((n_batch, n), dtype=np.int64)
         self._push = np.zeros((n_batch, n, 2))
+        self._yawed = np.zeros((3, n, n_batch))  # each agent's (Δφ, cos Δφ, sin Δφ)
+        self._moved = np.zeros((K.N_MOVED, n_batch))
         self._obs_shape = (n_batch, n, K.observation_dim(n))
         self._all = np.ones(n_batch, dtype=np.bool_)
         self._started = False
@@ -183,10 +186,8 @@ class BatchedSearchEnv:
             self._yaw,
             self.max_steps,
             self._rng,
-            self._agent_pos,
-            self._heading,
-            self._hcos,
-            self._hsin,
+            self._envp,
+            self._agents,
             self._found,
             self._found_step,
             self._t,
@@ -200,6 +201,8 @@ class BatchedSearchEnv:
             self._n_live,
             self._rings,
             self._push,
+            self._yawed,
+            self._moved,
         )
         self._scratch: tuple[np.ndarray, ...] | None = None  # step_into's unused outputs
 
@@ -256,10 +259,7 @@ class BatchedSearchEnv:
             self._start,
             self._base,
             self._rng,
-            self._agent_pos,
-            self._heading,
-            self._hcos,
-            self._hsin,
+            self._agents,
             self._target_pos,
             self._found,
             self._found_step,
@@ -289,7 +289,8 @@ class BatchedSearchEnv:
         odor = np.empty((self.num_envs, self.n_agents))
         self._step(actions, obs, reward, comps, sensor, odor)
         info = {
-            "reward_components": {name: comps[:, k] for k, name in enumerate(K.COMPONENTS)},
+            # Column views; both sides have N_COMPONENTS, and a strict zip costs 40 % more.
+            "reward_components": dict(zip(K.COMPONENTS, comps.T, strict=False)),
             "sensor": sensor,
             "odor": odor,
         }
@@ -341,9 +342,7 @@ class BatchedSearchEnv:
             self._params,
             self._pidx,
             self.max_steps,
-            self._agent_pos,
-            self._hcos,
-            self._hsin,
+            self._agents,
             self._target_pos,
             self._found,
             self._t,
@@ -355,13 +354,10 @@ class BatchedSearchEnv:
         """The current observations [B, N, D]."""
         obs = np.empty(self._obs_shape)
         K.observe_kernel(
-            self._params,
-            self._pidx,
+            self._envp,
             self.max_steps,
             self.n_targets,
-            self._agent_pos,
-            self._hcos,
-            self._hsin,
+            self._agents,
             self._n_live,
             self._t,
             self._sensor,
@@ -427,10 +423,7 @@ class BatchedSearchEnv:
         K.refresh_kernel(
             self._params,
             self._pidx,
-            self._agent_pos,
-            self._heading,
-            self._hcos,
-            self._hsin,
+            self._agents,
             self._target_pos,
             self._found,
             self._live,

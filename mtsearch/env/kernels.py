@@ -10,6 +10,11 @@ with no such target within R_v, one uniform (false alarm). Reset: the layout dra
 Besides the public state, each env keeps its live list: the indices of its unfound targets in
 increasing order (live[b, :n_live[b]]) and their coordinates (live_xy[b, 0] x, live_xy[b, 1] y),
 so a step touches only unfound targets, in the order the draws need.
+
+Agent state is laid out with the batch innermost: agents[plane, i, b] with the planes A_X, A_Y
+(position), A_PHI (heading), A_COS, A_SIN (its cos and sin), so the move loop runs unit-stride
+across envs and vectorizes; the per-env constants it reads are gathered once into envp[E_*, b]
+for the same reason. The public agent_pos [B, N, 2] and heading [B, N] are views into it.
 """
 
 from __future__ import annotations
@@ -58,6 +63,29 @@ P_SAFE2 = 36  # R_s²
 P_AVOID2 = 37  # D_a²
 N_PARAMS = 38
 
+# Planes of the agent state agents[N_PLANES, N, B].
+A_X = 0
+A_Y = 1
+A_PHI = 2
+A_COS = 3
+A_SIN = 4
+N_PLANES = 5
+
+# Rows of the per-env constants envp[N_ENV_ROWS, B]: envp[r, b] = params[pidx[b], ENV_COLUMNS[r]].
+E_WIDTH = 0
+E_HEIGHT = 1
+E_SPEED = 2
+E_INV_W = 3
+E_INV_H = 4
+E_INV_ODOR = 5
+ENV_COLUMNS = (P_WIDTH, P_HEIGHT, P_SPEED, P_INV_W, P_INV_H, P_INV_ODOR)
+N_ENV_ROWS = len(ENV_COLUMNS)
+
+# Rows of the move loop's per-env results moved[N_MOVED, B].
+M_CLIPPED = 0
+M_CLOSEST2 = 1
+N_MOVED = 2
+
 # Live lists are padded to a multiple of this many slots with copies of their last target, so
 # the vectorized scan loop runs even for a handful of targets.
 LIVE_BLOCK = 8
@@ -78,7 +106,7 @@ def state_dim(n_agents: int, n_targets: int) -> int:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _scan(b, p, params, agent_pos, live_xy, n_live, rings):
+def _scan(b, p, params, agents, live_xy, n_live, rings):
     """Where the live targets of env b lie for each agent, as bit sets rings[b, i].
 
     Bit r (r = 0..4) is set when a live target is at ring index r of Eq. 5 (0: within the
@@ -86,7 +114,7 @@ def _scan(b, p, params, agent_pos, live_xy, n_live, rings):
     R_v. Branch-free, so the loop over targets vectorizes: most targets are far from every
     agent and then cost no branch. Padding slots repeat a live target: no bit changes.
     """
-    n_agents = agent_pos.shape[1]
+    n_agents = agents.shape[1]
     n = live_padded(n_live[b])
     edge0 = params[p, P_EDGE2]
     edge1 = params[p, P_EDGE2 + 1]
@@ -94,8 +122,8 @@ def _scan(b, p, params, agent_pos, live_xy, n_live, rings):
     edge3 = params[p, P_EDGE2 + 3]
     det_r2 = params[p, P_DET_R2]
     for i in range(n_agents):
-        xi = agent_pos[b, i, 0]
-        yi = agent_pos[b, i, 1]
+        xi = agents[A_X, i, b]
+        yi = agents[A_Y, i, b]
         bits = 0
         for k in range(n):
             dx = live_xy[b, 0, k] - xi
@@ -164,56 +192,37 @@ def _relist(b, target_pos, found, live, live_xy, n_live):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _observe(b, p, params, t_max, n_targets, agent_pos, hcos, hsin, n_live, t, sensor, odor, obs):
-    """Observation rows of env b (SPEC §1 layout)."""
-    n_agents = agent_pos.shape[1]
-    inv_w = params[p, P_INV_W]
-    inv_h = params[p, P_INV_H]
+def _observe(b, envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs, sensor_out, odor_out):
+    """Observation rows of env b (SPEC §1 layout), and copies of its sensor and odor into
+    sensor_out and odor_out (one load each for both: the stores may alias them for the compiler,
+    so a second loop would load again; observe_kernel passes sensor and odor themselves)."""
+    n_agents = agents.shape[1]
+    inv_w = envp[E_INV_W, b]
+    inv_h = envp[E_INV_H, b]
     frac = (n_targets - n_live[b]) / n_targets
     tt = t[b] / t_max
-    inv_odor = params[p, P_INV_ODOR]
+    inv_odor = envp[E_INV_ODOR, b]
     for i in range(n_agents):
-        xi = agent_pos[b, i, 0]
-        yi = agent_pos[b, i, 1]
+        xi = agents[A_X, i, b]
+        yi = agents[A_Y, i, b]
         obs[b, i, 0] = xi * inv_w
         obs[b, i, 1] = yi * inv_h
-        obs[b, i, 2] = hcos[b, i]
-        obs[b, i, 3] = hsin[b, i]
+        obs[b, i, 2] = agents[A_COS, i, b]
+        obs[b, i, 3] = agents[A_SIN, i, b]
         k = 4
         for j in range(n_agents):
             if j != i:
-                obs[b, i, k] = (agent_pos[b, j, 0] - xi) * inv_w
-                obs[b, i, k + 1] = (agent_pos[b, j, 1] - yi) * inv_h
+                obs[b, i, k] = (agents[A_X, j, b] - xi) * inv_w
+                obs[b, i, k + 1] = (agents[A_Y, j, b] - yi) * inv_h
                 k += 2
-        obs[b, i, k] = sensor[b, i]
-        obs[b, i, k + 1] = odor[b, i] * inv_odor
+        sensed = sensor[b, i]
+        smelled = odor[b, i]
+        obs[b, i, k] = sensed
+        obs[b, i, k + 1] = smelled * inv_odor
         obs[b, i, k + 2] = frac
         obs[b, i, k + 3] = tt
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _emit(
-    b,
-    p,
-    params,
-    t_max,
-    n_targets,
-    agent_pos,
-    hcos,
-    hsin,
-    n_live,
-    t,
-    sensor,
-    odor,
-    obs,
-    sensor_out,
-    odor_out,
-):
-    """Env b's rows of a step's fresh outputs: observations and copies of sensor and odor."""
-    _observe(b, p, params, t_max, n_targets, agent_pos, hcos, hsin, n_live, t, sensor, odor, obs)
-    for i in range(sensor.shape[1]):
-        sensor_out[b, i] = sensor[b, i]
-        odor_out[b, i] = odor[b, i]
+        sensor_out[b, i] = sensed
+        odor_out[b, i] = smelled
 
 
 @njit(cache=True, error_model="numpy")
@@ -252,10 +261,7 @@ def reset_kernel(
     start_pos,
     base_layout,
     rng,
-    agent_pos,
-    heading,
-    hcos,
-    hsin,
+    agents,
     target_pos,
     found,
     found_step,
@@ -271,7 +277,7 @@ def reset_kernel(
     rings,
 ):
     """Start a new episode in every env b with mask[b]; the others are left untouched."""
-    n_batch, n_agents = heading.shape
+    n_agents, n_batch = agents.shape[1], agents.shape[2]
     n_targets = found.shape[1]
     for b in range(n_batch):
         p = pidx[b]
@@ -279,11 +285,11 @@ def reset_kernel(
             continue
         h0 = params[p, P_HEADING0]
         for i in range(n_agents):
-            agent_pos[b, i, 0] = start_pos[b, i, 0]
-            agent_pos[b, i, 1] = start_pos[b, i, 1]
-            heading[b, i] = h0
-            hcos[b, i] = math.cos(h0)
-            hsin[b, i] = math.sin(h0)
+            agents[A_X, i, b] = start_pos[b, i, 0]
+            agents[A_Y, i, b] = start_pos[b, i, 1]
+            agents[A_PHI, i, b] = h0
+            agents[A_COS, i, b] = math.cos(h0)
+            agents[A_SIN, i, b] = math.sin(h0)
             sensor[b, i] = 0.0
         episode_targets(
             rng[b],
@@ -304,48 +310,125 @@ def reset_kernel(
         terminated[b] = False
         truncated[b] = False
         _relist(b, target_pos, found, live, live_xy, n_live)
-        _scan(b, p, params, agent_pos, live_xy, n_live, rings)
+        _scan(b, p, params, agents, live_xy, n_live, rings)
         _odor(b, p, params, rings, odor)
 
 
 @njit(cache=True, error_model="numpy")
-def refresh_kernel(
-    params,
-    pidx,
-    agent_pos,
-    heading,
-    hcos,
-    hsin,
-    target_pos,
-    found,
-    live,
-    live_xy,
-    n_live,
-    rings,
-    odor,
-):
+def refresh_kernel(params, pidx, agents, target_pos, found, live, live_xy, n_live, rings, odor):
     """Headings' cos/sin, live lists and odor of all envs from the state (after set_state)."""
-    n_batch, n_agents = heading.shape
+    n_agents, n_batch = agents.shape[1], agents.shape[2]
     for b in range(n_batch):
         p = pidx[b]
         for i in range(n_agents):
-            hcos[b, i] = math.cos(heading[b, i])
-            hsin[b, i] = math.sin(heading[b, i])
+            agents[A_COS, i, b] = math.cos(agents[A_PHI, i, b])
+            agents[A_SIN, i, b] = math.sin(agents[A_PHI, i, b])
         _relist(b, target_pos, found, live, live_xy, n_live)
-        _scan(b, p, params, agent_pos, live_xy, n_live, rings)
+        _scan(b, p, params, agents, live_xy, n_live, rings)
         _odor(b, p, params, rings, odor)
 
 
 @njit(cache=True, error_model="numpy")
-def observe_kernel(
-    params, pidx, t_max, n_targets, agent_pos, hcos, hsin, n_live, t, sensor, odor, obs
-):
+def observe_kernel(envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs):
     """Observations [B, N, D] of all envs, a function of the state alone."""
     for b in range(obs.shape[0]):
-        p = pidx[b]
-        _observe(
-            b, p, params, t_max, n_targets, agent_pos, hcos, hsin, n_live, t, sensor, odor, obs
-        )
+        _observe(b, envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs, sensor, odor)
+
+
+# Not inlined: compiled inside step_kernel the loop does not vectorize (LLVM then sees it
+# among too many other accesses to version it for aliasing).
+@njit(cache=True, error_model="numpy")
+def _move(done, envp, yawed, agents, moved):
+    """Steps 1-2 of every env at once: turn, move, clip to the area (Eq. 1-2); then
+    moved[M_CLIPPED, b] = how many moves were clipped and moved[M_CLOSEST2, b] = the smallest
+    squared distance of a pair of agents. Envs innermost and branch-free, so the loops vectorize:
+    a done env's lanes are computed too and then keep their old values."""
+    n_agents, n_batch = agents.shape[1], agents.shape[2]
+    for b in range(n_batch):
+        moved[M_CLIPPED, b] = 0.0
+        moved[M_CLOSEST2, b] = math.inf
+    for i in range(n_agents):
+        for b in range(n_batch):
+            on = not done[b]
+            phi = turn(agents[A_PHI, i, b], yawed[0, i, b])  # Eq. 2
+            # cos/sin of φ + Δφ by the angle-sum rule: two trig calls per agent would cost ~40 %
+            # of the whole step; the rounding drift stays below 1e-13 over an episode.
+            c0 = agents[A_COS, i, b]
+            s0 = agents[A_SIN, i, b]
+            c = c0 * yawed[1, i, b] - s0 * yawed[2, i, b]
+            s = s0 * yawed[1, i, b] + c0 * yawed[2, i, b]
+            x0 = agents[A_X, i, b]
+            y0 = agents[A_Y, i, b]
+            x = x0 + envp[E_SPEED, b] * c  # Eq. 2
+            y = y0 + envp[E_SPEED, b] * s
+            width = envp[E_WIDTH, b]
+            height = envp[E_HEIGHT, b]
+            out = int(x < 0.0) | int(x > width) | int(y < 0.0) | int(y > height)
+            moved[M_CLIPPED, b] += float(out) if on else 0.0
+            agents[A_PHI, i, b] = phi if on else agents[A_PHI, i, b]
+            agents[A_COS, i, b] = c if on else c0
+            agents[A_SIN, i, b] = s if on else s0
+            # The clip leaves an inside point unchanged.
+            agents[A_X, i, b] = min(max(x, 0.0), width) if on else x0
+            agents[A_Y, i, b] = min(max(y, 0.0), height) if on else y0
+    for i in range(n_agents):
+        for j in range(i + 1, n_agents):
+            for b in range(n_batch):
+                dx = agents[A_X, i, b] - agents[A_X, j, b]
+                dy = agents[A_Y, i, b] - agents[A_Y, j, b]
+                d2 = dx * dx + dy * dy
+                moved[M_CLOSEST2, b] = min(moved[M_CLOSEST2, b], d2)
+
+
+# Not inlined: rarely run, and kept out of step_kernel's main loop it leaves that loop leaner.
+@njit(cache=True, error_model="numpy")
+def _avoid(b, p, params, envp, agents, push):
+    """Steps 3-4 of env b: the collision penalty of pairs closer than R_s (Eq. 6) and the
+    avoidance push of pairs closer than D_a (Eq. 3-4); returns the penalty."""
+    n_agents = agents.shape[1]
+    width = envp[E_WIDTH, b]
+    height = envp[E_HEIGHT, b]
+    safe2 = params[p, P_SAFE2]
+    avoid2 = params[p, P_AVOID2]
+    gain = params[p, P_GAIN]  # Eq. 3
+    alpha = params[p, P_ALPHA]
+    beta_pi = params[p, P_BETA_PI]
+    refx = params[p, P_REFX]
+    refy = params[p, P_REFY]
+    collision = 0.0
+    any_push = False
+    for i in range(n_agents):
+        for j in range(i + 1, n_agents):
+            dx = agents[A_X, i, b] - agents[A_X, j, b]
+            dy = agents[A_Y, i, b] - agents[A_Y, j, b]
+            d2 = dx * dx + dy * dy
+            if d2 >= avoid2:
+                continue
+            if not any_push:
+                for k in range(n_agents):
+                    push[b, k, 0] = 0.0
+                    push[b, k, 1] = 0.0
+                any_push = True
+            if d2 < safe2:
+                d = math.sqrt(d2)
+                for k in (i, j):
+                    cos_ref = agents[A_COS, k, b] * refx + agents[A_SIN, k, b] * refy
+                    cos_ref = min(max(cos_ref, -1.0), 1.0)
+                    collision += -alpha * d - beta_pi * math.acos(cos_ref)  # Eq. 6
+            if d2 > 0.0:
+                fx = gain * dx / d2  # Eq. 3
+                fy = gain * dy / d2
+                push[b, i, 0] += fx
+                push[b, i, 1] += fy
+                push[b, j, 0] -= fx
+                push[b, j, 1] -= fy
+    if any_push:
+        for i in range(n_agents):
+            x = agents[A_X, i, b] + push[b, i, 0]  # Eq. 4
+            y = agents[A_Y, i, b] + push[b, i, 1]
+            agents[A_X, i, b] = min(max(x, 0.0), width)
+            agents[A_Y, i, b] = min(max(y, 0.0), height)
+    return collision
 
 
 @njit(cache=True, error_model="numpy")
@@ -356,10 +439,8 @@ def step_kernel(
     yaw,
     t_max,
     rng,
-    agent_pos,
-    heading,
-    hcos,
-    hsin,
+    envp,
+    agents,
     found,
     found_step,
     t,
@@ -373,6 +454,8 @@ def step_kernel(
     n_live,
     rings,
     push,
+    yawed,
+    moved,
     reward,
     components,
     obs,
@@ -383,10 +466,25 @@ def step_kernel(
     components [B, C], obs [B, N, D], sensor_out and odor_out [B, N] of every env; finished
     envs get zero reward and are left unchanged.
 
-    yaw[p, a] = (Δφ, cos Δφ, sin Δφ) of action a in config row p; rings and push are scratch rows.
+    yaw[p, a] = (Δφ, cos Δφ, sin Δφ) of action a in config row p; push, yawed [3, N, B] and
+    moved [N_MOVED, B] are scratch.
     """
-    n_batch, n_agents = heading.shape
+    n_agents, n_batch = agents.shape[1], agents.shape[2]
     n_targets = found.shape[1]
+    # Each agent's yaw row, looked up first: a load at a data-dependent index inside the move
+    # loop would keep it from vectorizing.
+    for i in range(n_agents):
+        for b in range(n_batch):
+            a = actions[b, i]
+            p = pidx[b]
+            yawed[0, i, b] = yaw[p, a, 0]
+            yawed[1, i, b] = yaw[p, a, 1]
+            yawed[2, i, b] = yaw[p, a, 2]
+    # 1-2. Turn, move, clip to the area, every env at once; a clipped move costs r_p.
+    _move(done, envp, yawed, agents, moved)
+
+    # Steps 3-8 env by env in one pass: with the move out of it, one pass measured faster than
+    # two (with the move in it too, the loop body ran ~40 % slower; register pressure).
     for b in range(n_batch):
         p = pidx[b]
         if done[b]:
@@ -394,96 +492,20 @@ def step_kernel(
             for c in range(N_COMPONENTS):
                 components[b, c] = 0.0
             continue
-        width = params[p, P_WIDTH]
-        height = params[p, P_HEIGHT]
-        speed = params[p, P_SPEED]
-
-        # 1-2. Turn, move, clip to the area (Eq. 1-2); a clipped move costs r_p.
-        n_clipped = 0
-        for i in range(n_agents):
-            a = actions[b, i]
-            heading[b, i] = turn(heading[b, i], yaw[p, a, 0])  # Eq. 2
-            # cos/sin of φ + Δφ by the angle-sum rule: two trig calls per agent would cost ~40 %
-            # of the whole step; the rounding drift stays below 1e-13 over an episode.
-            c0 = hcos[b, i]
-            s0 = hsin[b, i]
-            c = c0 * yaw[p, a, 1] - s0 * yaw[p, a, 2]
-            s = s0 * yaw[p, a, 1] + c0 * yaw[p, a, 2]
-            hcos[b, i] = c
-            hsin[b, i] = s
-            x = agent_pos[b, i, 0] + speed * c  # Eq. 2
-            y = agent_pos[b, i, 1] + speed * s
-            # Branch-free: agents at a wall make this test a coin flip for the predictor; the
-            # clip leaves an inside point unchanged.
-            n_clipped += int(x < 0.0) | int(x > width) | int(y < 0.0) | int(y > height)
-            agent_pos[b, i, 0] = min(max(x, 0.0), width)
-            agent_pos[b, i, 1] = min(max(y, 0.0), height)
 
         # 3-4. Collision penalty and avoidance push, both from the positions after the move.
-        safe2 = params[p, P_SAFE2]
-        avoid2 = params[p, P_AVOID2]
-        gain = params[p, P_GAIN]  # Eq. 3
-        alpha = params[p, P_ALPHA]
-        beta_pi = params[p, P_BETA_PI]
-        refx = params[p, P_REFX]
-        refy = params[p, P_REFY]
-        # Pairs farther apart than D_a neither collide nor push: one branch-free pass finds
-        # whether any pair is closer, and only then the pairs are gone through one by one.
-        closest2 = math.inf
-        for i in range(n_agents):
-            xi = agent_pos[b, i, 0]
-            yi = agent_pos[b, i, 1]
-            for j in range(i + 1, n_agents):
-                dx = xi - agent_pos[b, j, 0]
-                dy = yi - agent_pos[b, j, 1]
-                d2 = dx * dx + dy * dy
-                closest2 = d2 if d2 < closest2 else closest2
+        # Pairs farther apart than D_a neither collide nor push: only when _move found a pair
+        # closer the pairs are gone through one by one.
         collision = 0.0
-        if closest2 < avoid2:
-            any_push = False
-            for i in range(n_agents):
-                for j in range(i + 1, n_agents):
-                    dx = agent_pos[b, i, 0] - agent_pos[b, j, 0]
-                    dy = agent_pos[b, i, 1] - agent_pos[b, j, 1]
-                    d2 = dx * dx + dy * dy
-                    if d2 >= avoid2:
-                        continue
-                    if not any_push:
-                        for k in range(n_agents):
-                            push[b, k, 0] = 0.0
-                            push[b, k, 1] = 0.0
-                        any_push = True
-                    if d2 < safe2:
-                        d = math.sqrt(d2)
-                        for k in (i, j):
-                            cos_ref = min(max(hcos[b, k] * refx + hsin[b, k] * refy, -1.0), 1.0)
-                            collision += -alpha * d - beta_pi * math.acos(cos_ref)  # Eq. 6
-                    if d2 > 0.0:
-                        fx = gain * dx / d2  # Eq. 3
-                        fy = gain * dy / d2
-                        push[b, i, 0] += fx
-                        push[b, i, 1] += fy
-                        push[b, j, 0] -= fx
-                        push[b, j, 1] -= fy
-            if any_push:
-                for i in range(n_agents):
-                    x = agent_pos[b, i, 0] + push[b, i, 0]  # Eq. 4
-                    y = agent_pos[b, i, 1] + push[b, i, 1]
-                    agent_pos[b, i, 0] = min(max(x, 0.0), width)
-                    agent_pos[b, i, 1] = min(max(y, 0.0), height)
+        if moved[M_CLOSEST2, b] < params[p, P_AVOID2]:
+            collision = _avoid(b, p, params, envp, agents, push)
 
-        components[b, 4] = params[p, P_RP] * n_clipped if n_clipped > 0 else 0.0
-        components[b, 5] = collision
+        n_clipped = moved[M_CLIPPED, b]
+        boundary = params[p, P_RP] * n_clipped if n_clipped > 0 else 0.0
 
-    # Steps 5-8 in a second pass over the batch: with a whole step in one loop body the
-    # compiled code ran ~40 % slower (measured; register pressure).
-    for b in range(n_batch):
-        p = pidx[b]
-        if done[b]:
-            continue
         # 5. Detection on the final positions: draws only for live targets within R_v of some
         # agent, in increasing target order; a target is found once however many agents see it.
-        _scan(b, p, params, agent_pos, live_xy, n_live, rings)
+        _scan(b, p, params, agents, live_xy, n_live, rings)
         step = t[b] + 1
         det_r2 = params[p, P_DET_R2]
         p_d = params[p, P_PD]
@@ -500,8 +522,8 @@ def step_kernel(
             for i in range(n_agents):
                 if rings[b, i] & 32 == 0:
                     continue
-                dx = tx - agent_pos[b, i, 0]
-                dy = ty - agent_pos[b, i, 1]
+                dx = tx - agents[A_X, i, b]
+                dy = ty - agents[A_Y, i, b]
                 if dx * dx + dy * dy <= det_r2:
                     if uniform(rng[b]) < p_d:
                         sensor[b, i] = 1.0
@@ -528,7 +550,7 @@ def step_kernel(
                     kept += 1
             n_live[b] = kept
             _pad(b, live_xy, kept)
-            _scan(b, p, params, agent_pos, live_xy, n_live, rings)
+            _scan(b, p, params, agents, live_xy, n_live, rings)
         odor_sum = _odor(b, p, params, rings, odor)
 
         # 7-8. Team reward (Eq. 7) and episode end.
@@ -541,8 +563,6 @@ def step_kernel(
             find = params[p, P_R1] * n_agents * n_new
             if all_found:
                 all_bonus = params[p, P_R2]
-        boundary = components[b, 4]
-        collision = components[b, 5]
         presence = 0.0
         terminated[b] = all_found
         truncated[b] = (not all_found) and step >= t_max
@@ -553,20 +573,19 @@ def step_kernel(
         components[b, 1] = odor_sum
         components[b, 2] = find
         components[b, 3] = all_bonus
+        components[b, 4] = boundary
+        components[b, 5] = collision
         components[b, 6] = presence
         reward[b] = movement + odor_sum + find + all_bonus + boundary + collision + presence
 
     # One pass writes the fresh outputs of every env, finished or not.
     for b in range(n_batch):
-        _emit(
+        _observe(
             b,
-            pidx[b],
-            params,
+            envp,
             t_max,
             n_targets,
-            agent_pos,
-            hcos,
-            hsin,
+            agents,
             n_live,
             t,
             sensor,
@@ -586,10 +605,8 @@ def step_checked(
     yaw,
     t_max,
     rng,
-    agent_pos,
-    heading,
-    hcos,
-    hsin,
+    envp,
+    agents,
     found,
     found_step,
     t,
@@ -603,6 +620,8 @@ def step_checked(
     n_live,
     rings,
     push,
+    yawed,
+    moved,
     reward,
     components,
     obs,
@@ -620,10 +639,8 @@ def step_checked(
         yaw,
         t_max,
         rng,
-        agent_pos,
-        heading,
-        hcos,
-        hsin,
+        envp,
+        agents,
         found,
         found_step,
         t,
@@ -637,6 +654,8 @@ def step_checked(
         n_live,
         rings,
         push,
+        yawed,
+        moved,
         reward,
         components,
         obs,
@@ -656,10 +675,8 @@ def step_kernel_parallel(
     yaw,
     t_max,
     rng,
-    agent_pos,
-    heading,
-    hcos,
-    hsin,
+    envp,
+    agents,
     found,
     found_step,
     t,
@@ -673,6 +690,8 @@ def step_kernel_parallel(
     n_live,
     rings,
     push,
+    yawed,
+    moved,
     reward,
     components,
     obs,
@@ -683,7 +702,7 @@ def step_kernel_parallel(
     (own RNG stream, own scratch rows), so the numbers equal the single-thread kernel's."""
     if not actions_valid(actions, n_actions):
         return False
-    n_batch = heading.shape[0]
+    n_batch = agents.shape[2]
     size = (n_batch + n_chunks - 1) // n_chunks
     for c in prange(n_chunks):
         lo = c * size
@@ -697,10 +716,8 @@ def step_kernel_parallel(
             yaw,
             t_max,
             rng[lo:hi],
-            agent_pos[lo:hi],
-            heading[lo:hi],
-            hcos[lo:hi],
-            hsin[lo:hi],
+            envp[:, lo:hi],
+            agents[:, :, lo:hi],
             found[lo:hi],
             found_step[lo:hi],
             t[lo:hi],
@@ -714,6 +731,8 @@ def step_kernel_parallel(
             n_live[lo:hi],
             rings[lo:hi],
             push[lo:hi],
+            yawed[:, :, lo:hi],
+            moved[:, lo:hi],
             reward[lo:hi],
             components[lo:hi],
             obs[lo:hi],
@@ -724,9 +743,9 @@ def step_kernel_parallel(
 
 
 @njit(cache=True, error_model="numpy")
-def state_kernel(params, pidx, t_max, agent_pos, hcos, hsin, target_pos, found, t, out):
+def state_kernel(params, pidx, t_max, agents, target_pos, found, t, out):
     """Global state [B, S]: agents' (x/m, y/n, cos φ, sin φ), targets' (x/m, y/n, found), t/T."""
-    n_batch, n_agents = hcos.shape
+    n_agents, n_batch = agents.shape[1], agents.shape[2]
     n_targets = found.shape[1]
     for b in range(n_batch):
         p = pidx[b]
@@ -734,10 +753,10 @@ def state_kernel(params, pidx, t_max, agent_pos, hcos, hsin, target_pos, found, 
         inv_h = params[p, P_INV_H]
         k = 0
         for i in range(n_agents):
-            out[b, k] = agent_pos[b, i, 0] * inv_w
-            out[b, k + 1] = agent_pos[b, i, 1] * inv_h
-            out[b, k + 2] = hcos[b, i]
-            out[b, k + 3] = hsin[b, i]
+            out[b, k] = agents[A_X, i, b] * inv_w
+            out[b, k + 1] = agents[A_Y, i, b] * inv_h
+            out[b, k + 2] = agents[A_COS, i, b]
+            out[b, k + 3] = agents[A_SIN, i, b]
             k += 4
         for j in range(n_targets):
             out[b, k] = target_pos[b, j, 0] * inv_w

@@ -124,6 +124,24 @@ def test_no_auto_reset_and_masked_reset():
     np.testing.assert_array_equal(env.agent_pos[[0, 2]], pos[[0, 2]])
 
 
+def test_done_envs_keep_their_state_beside_running_ones():
+    # The move loop runs over every env at once; a finished env's lanes must keep their values.
+    env = BatchedSearchEnv(EnvConfig(max_steps=3), 9, seed=0)
+    env.reset()
+    for _ in range(3):
+        env.step(np.zeros((9, 3), np.int64))
+    running = np.arange(9) % 3 == 1
+    env.reset(running)
+    pos, heading, state = env.agent_pos.copy(), env.heading.copy(), env.state()
+    _, reward, *_ = env.step(np.ones((9, 3), np.int64))
+    np.testing.assert_array_equal(env.agent_pos[~running], pos[~running])
+    np.testing.assert_array_equal(env.heading[~running], heading[~running])
+    np.testing.assert_array_equal(env.state()[~running], state[~running])
+    assert (reward[~running] == 0).all()
+    assert (env.heading[running] != heading[running]).all()
+    assert (env.agent_pos[running] != pos[running]).any(axis=-1).all()
+
+
 def test_masked_reset_continues_each_stream():
     # Resetting env 1 alone twice gives its 2nd and 3rd episodes, as full resets would.
     cfg = EnvConfig(target_mode=1)

@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from mtsearch import EnvConfig
 from mtsearch.bench import __main__ as bench_main
 from mtsearch.bench import env as bench_env
@@ -22,3 +24,13 @@ def test_runner_writes_json_and_prints_rows(tmp_path, monkeypatch, capsys):
     assert json.loads((tmp_path / "env.json").read_text()) == fake
     out = capsys.readouterr().out
     assert "thing/s" in out and "1,234,567" in out and "2.5" in out
+
+
+def test_run_reports_median_ratios_of_alternating_rounds(monkeypatch):
+    monkeypatch.setattr(bench_env, "compile_seconds", lambda: (1.0, 0.5))
+    res = bench_env.run(seconds=0.1, rounds=2)
+    lo, hi = res["rounds"]["ratio_range_1024"]
+    ratio = res["ratio"]["1024"]
+    assert res["rounds"]["count"] == 2 and ratio == pytest.approx((lo + hi) / 2)  # median of 2
+    assert res["all_cores"]["ratio"] > 0 and res["goal"]["met_ratio"] == (ratio >= 300)
+    assert len(res["rows"]) == 11
