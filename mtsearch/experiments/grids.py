@@ -188,6 +188,11 @@ def unique_specs(specs: Iterable[RunSpec]) -> list[RunSpec]:
     return out
 
 
+def of_algos(specs: Iterable[RunSpec], algos: Sequence[str] | None) -> list[RunSpec]:
+    """The specs of these algorithms (all of them when algos is None)."""
+    return [s for s in specs if algos is None or s.algo in algos]
+
+
 def profile_specs(
     profile: Profile, sections: Iterable[str] = SECTIONS, seeds: int | None = None
 ) -> list[RunSpec]:

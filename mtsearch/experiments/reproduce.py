@@ -22,6 +22,7 @@ from mtsearch.experiments.grids import (
     SECTIONS,
     SENSITIVITY,
     get_profile,
+    of_algos,
     profile_specs,
     section_cells,
     sections_of,
@@ -31,7 +32,7 @@ from mtsearch.experiments.readme import write_readme_results
 from mtsearch.experiments.report import summary_rows, write_report
 from mtsearch.experiments.section import default_results_dir
 from mtsearch.paper import REPO_ROOT
-from mtsearch.runs import RunSpec, RunStore
+from mtsearch.runs import RunStore
 
 NOTEBOOK_DIR = REPO_ROOT / "notebooks"
 
@@ -176,7 +177,7 @@ def main(args: argparse.Namespace) -> int:
     store = RunStore(results_dir / "runs")
     address = scheduler_address(args.scheduler)
     paper_sections = [s for s in sections if s in SECTIONS]
-    planned = _only(profile_specs(profile, paper_sections, args.seeds), args.algos)
+    planned = of_algos(profile_specs(profile, paper_sections, args.seeds), args.algos)
     if SENSITIVITY in sections:
         planned = unique_specs([*planned, *sensitivity.planned_specs(profile, store, args.seeds)])
     missing = [s for s in planned if not store.has(s)]
@@ -218,7 +219,7 @@ def main(args: argparse.Namespace) -> int:
                     s for c in section_cells(sec, profile, args.seeds) for s in c.specs
                 )
                 trained = run_specs(
-                    _only(specs, args.algos),
+                    of_algos(specs, args.algos),
                     store,
                     args.workers,
                     args.scheduler,
@@ -268,10 +269,6 @@ def main(args: argparse.Namespace) -> int:
     if profile.name == "paper":
         _update_readme(results_dir)
     return 0
-
-
-def _only(specs: list[RunSpec], algos: tuple[str, ...] | None) -> list[RunSpec]:
-    return specs if algos is None else [s for s in specs if s.algo in algos]
 
 
 def _update_readme(results_dir: Path) -> None:

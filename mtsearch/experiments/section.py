@@ -19,7 +19,7 @@ import numpy as np
 
 from mtsearch.experiments import bands
 from mtsearch.experiments.executor import run_specs
-from mtsearch.experiments.grids import Cell, get_profile, section_cells
+from mtsearch.experiments.grids import Cell, get_profile, of_algos, section_cells
 from mtsearch.experiments.references import reference_check
 from mtsearch.metrics import summarize_runs
 from mtsearch.paper import BANDED, REPO_ROOT, Claim, Paper, load_paper, selector_matches
@@ -184,7 +184,7 @@ def run_section(
     results_dir = Path(results_dir) if results_dir is not None else default_results_dir(profile)
     store = RunStore(results_dir / "runs")
     cells = section_cells(section, prof, seeds)
-    todo = [s for c in cells for s in c.specs if algos is None or s.algo in algos]
+    todo = of_algos((s for c in cells for s in c.specs), algos)
     start = time.perf_counter()
     run_specs(todo, store, workers, scheduler, device, progress)
     train_s = time.perf_counter() - start
