@@ -53,6 +53,23 @@ def buffered_partial_path(checkpoint_dir: str | os.PathLike[str], members: Seque
     return Path(checkpoint_dir) / f"{task_id(members)}.buffer.npz"
 
 
+def partial_tasks(checkpoint_dir: str | os.PathLike[str]) -> list[tuple[list[str], int]]:
+    """(members, episodes done) of each partial file under checkpoint_dir, so a planner can keep
+    those tasks whole. A file whose header cannot be read is left out here: the trainer that
+    meets it raises PartialStateError naming it."""
+    found = []
+    for path in sorted(Path(checkpoint_dir).glob("*.npz")):
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                header = json.loads(str(data[_META][()]))
+            members, episode = header["members"], int(header.get("episode", 0))
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+            continue
+        if isinstance(members, list) and path.name.startswith(task_id(members)):
+            found.append(([str(m) for m in members], episode))
+    return found
+
+
 def discard_partial(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> None:
     """Remove a task's partial files and buffer folder (once its results are safe elsewhere);
     none is fine."""

@@ -22,7 +22,12 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any
 
-from mtsearch.algos.partial import CHECKPOINT_EVERY, PARTIAL_DIR, discard_partial
+from mtsearch.algos.partial import (
+    CHECKPOINT_EVERY,
+    PARTIAL_DIR,
+    discard_partial,
+    partial_tasks,
+)
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.runs import RunResult, RunSpec, RunStore
 from mtsearch.validation import check_int, fail
@@ -78,19 +83,35 @@ def task_cost(task: Sequence[RunSpec]) -> float:
     return len(task) * s.algo_config.get("episodes", 1) * s.env.max_steps * s.env.n_agents
 
 
-def plan_tasks(specs: Sequence[RunSpec], workers: int) -> list[list[RunSpec]]:
-    """Populations split into chunks of at most ceil(runs / workers), largest task first."""
+def plan_tasks(
+    specs: Sequence[RunSpec], workers: int, checkpoint_dir: str | None = None
+) -> list[list[RunSpec]]:
+    """Populations split into chunks of at most ceil(runs / workers), largest task first.
+
+    A task with a partial file under checkpoint_dir whose runs are all in specs is kept whole,
+    so it resumes whatever else is asked for in this call; such tasks go first, the one with
+    the least work left first, and the other specs are split as above.
+    """
     check_int("executor", "workers", workers, 1, 4096)
+    by_key = {s.key: s for s in specs}
+    resumed = []
+    for members, episode in partial_tasks(checkpoint_dir) if checkpoint_dir else []:
+        if members and all(m in by_key for m in members):
+            task = [by_key.pop(m) for m in members]
+            left = max(0.0, 1.0 - episode / max(1, int(task[0].algo_config.get("episodes", 1))))
+            resumed.append((left * task_cost(task), task))
+    rest = list(by_key.values())
     groups: dict[tuple, list[RunSpec]] = {}
-    for s in specs:
+    for s in rest:
         groups.setdefault(population_of(s), []).append(s)
-    cap = max(1, math.ceil(len(specs) / workers))
+    cap = max(1, math.ceil(len(rest) / workers))
     tasks = []
     for members in groups.values():
         n_chunks = math.ceil(len(members) / cap)
         size = math.ceil(len(members) / n_chunks)
         tasks += [members[i : i + size] for i in range(0, len(members), size)]
-    return sorted(tasks, key=task_cost, reverse=True)
+    first = [t for _, t in sorted(resumed, key=lambda c: c[0])]
+    return first + sorted(tasks, key=task_cost, reverse=True)
 
 
 def limit_threads() -> None:
@@ -195,7 +216,7 @@ def _episodes(task: Sequence[RunSpec]) -> int:
 
 def _run_inline(todo, store, device, progress, trainer):
     failures = []
-    for task in plan_tasks(todo, 1):
+    for task in plan_tasks(todo, 1, partial_dir(store)):
         try:
             results = list(trainer(task, device=device, progress=progress))
         except Exception as err:  # noqa: BLE001 - the other tasks still run; reported at the end
@@ -206,7 +227,7 @@ def _run_inline(todo, store, device, progress, trainer):
 
 
 def _run_pool(todo, store, workers, device, progress, trainer):
-    tasks = plan_tasks(todo, workers)
+    tasks = plan_tasks(todo, workers, partial_dir(store))
     ctx = multiprocessing.get_context("spawn")
     failures = []
     with ctx.Manager() as manager:
@@ -250,7 +271,7 @@ def _run_dask(todo, store, address, device, progress, trainer):
     failures = []
     with Client(address) as client:
         workers = max(1, sum(client.nthreads().values()))
-        tasks = plan_tasks(todo, workers)
+        tasks = plan_tasks(todo, workers, partial_dir(store))
         futures = {
             client.submit(run_task, t, device, trainer, None, True, pure=False): t for t in tasks
         }

@@ -7,6 +7,7 @@ import json
 import pytest
 from exp_fakes import failing_trainer, fake_trainer
 
+from mtsearch.algos.partial import partial_path, save_partial
 from mtsearch.config import EnvConfig
 from mtsearch.experiments.executor import ExecutorError, plan_tasks, run_specs
 from mtsearch.runs import RunSpec, RunStore
@@ -39,6 +40,26 @@ def test_plan_tasks_splits_populations_over_workers():
     assert sorted(s.key for t in tasks4 for s in t) == sorted(s.key for s in specs)
     with pytest.raises(ValueError, match="workers"):
         plan_tasks(specs, 0)
+
+
+def test_plan_tasks_keeps_a_partial_task_whole_and_first(tmp_path):
+    specs = _specs()
+    pop = [s for s in specs if s.env.n_targets == 5]
+    far, near = [pop[0].key, pop[3].key], [pop[1].key]
+    save_partial(partial_path(tmp_path, far), "t", 1, far, {"episode": 1}, {})
+    save_partial(partial_path(tmp_path, near), "t", 1, near, {"episode": 3}, {})
+    # a task with a run not asked for is not kept; an unreadable file is skipped
+    other = [pop[2].key, "not-asked-for"]
+    save_partial(partial_path(tmp_path, other), "t", 1, other, {"episode": 3}, {})
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    tasks = plan_tasks(specs, 2, str(tmp_path))
+    assert [[s.key for s in t] for t in tasks[:2]] == [near, far]  # least work left first
+    rest = tasks[2:]
+    assert sorted(s.key for t in rest for s in t) == sorted(
+        s.key for s in specs if s.key not in far + near
+    )
+    assert sorted(len(t) for t in rest) == [3, 3, 3]  # 9 left, cap 5: the 6 of N_T 3 in halves
+    assert plan_tasks(specs, 2, str(tmp_path / "none")) == plan_tasks(specs, 2)
 
 
 def test_inline_trains_missing_runs_once_and_reports_progress(tmp_path):
