@@ -130,8 +130,26 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
             repro.set_defaults(run=_unavailable(err))
         else:
             reproduce_module.add_arguments(repro)
-            repro.set_defaults(run=lambda args, _p: reproduce_module.main(args) or 0)
+            repro.set_defaults(run=lambda args, _p: _reproduce(reproduce_module, args))
     return parser
+
+
+def _reproduce(module: Any, args: argparse.Namespace) -> int:
+    """The pipeline, with its input errors (corrupt result files, failed tasks) as one line."""
+    from mtsearch.experiments.executor import ExecutorError
+
+    try:
+        return module.main(args) or 0
+    except (ValueError, ExecutorError) as err:
+        print(f"mtsearch reproduce: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(
+            "\ninterrupted: finished runs are stored; run the same command again to resume "
+            "the others from their last checkpoint",
+            file=sys.stderr,
+        )
+        return 130
 
 
 def _algo_in(argv: list[str]) -> str | None:

@@ -161,6 +161,21 @@ def _scrub_paths(notebook: Path) -> None:
     nbformat.write(nb, notebook)
 
 
+def read_timings(path: Path) -> dict[str, Any]:
+    """timings.json as a dict ({} if absent); a corrupt file is one clear error naming it."""
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{path}: not a readable timings file ({err}); fix or remove it") from err
+    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+        raise ValueError(
+            f"{path}: not a timings file (a JSON object per section); fix or remove it"
+        )
+    return data
+
+
 def _write_json(path: Path, data: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -184,7 +199,7 @@ def main(args: argparse.Namespace) -> int:
     counted = {s.key for s in missing}
     total = sum(int(s.algo_config.get("episodes", 1)) for s in missing)
     timings_path = results_dir / "timings.json"
-    timings = json.loads(timings_path.read_text()) if timings_path.exists() else {}
+    timings = read_timings(timings_path)
     print(
         f"profile {profile.name}: {len(missing)} runs to train into {store.root} "
         f"({'dask ' + address if address else f'{args.workers} local worker(s)'})"
@@ -242,6 +257,8 @@ def main(args: argparse.Namespace) -> int:
             t2 = time.perf_counter()
             # Calls that train add their time (a section may be trained in several calls,
             # resumed or one algorithm at a time); a call that trains nothing adds none.
+            # Read again: another call may have finished a section since this one started.
+            timings = read_timings(timings_path)
             prev = timings.get(sec, {})
             train_s = prev.get("train_s", 0.0) + (t1 - t0 if trained or not prev else 0.0)
             stored = [s for s in specs if store.has(s)]

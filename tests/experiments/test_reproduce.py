@@ -95,3 +95,14 @@ def test_reproduce_some_algorithms_leaves_the_other_cells_not_run(tmp_path):
     t = json.loads((tmp_path / "timings.json").read_text())["5.4"]
     assert (t["runs"], t["runs_stored"], t["runs_trained"]) == (8, 1, 1)
     assert "**Not trained yet**" in (tmp_path / "REPORT.md").read_text()
+
+
+def test_corrupt_timings_file_is_one_clear_error(tmp_path):
+    (tmp_path / "timings.json").write_text('{"5.3": {"train_s": 1.0}')  # cut short
+    res = _reproduce(tmp_path)
+    assert res.returncode == 1
+    assert "timings.json: not a readable timings file" in res.stderr
+    assert "Traceback" not in res.stderr
+    (tmp_path / "timings.json").write_text("[1, 2]")
+    res = _reproduce(tmp_path)
+    assert res.returncode == 1 and "not a timings file" in res.stderr
