@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -60,8 +60,12 @@ def param_row(config: EnvConfig) -> np.ndarray:
     p[K.P_MODE] = MODE_CODES[config.target_mode]
     for k, e in enumerate(config.odor_edges):
         p[K.P_EDGE2 + k] = e * e
-    for k, v in enumerate(config.odor_values):
-        p[K.P_ODOR + k] = v
+    # Odor of each ring bit set of the kernels' scan (Eq. 5): the largest value among the rings
+    # present (ring 0 inside the innermost edge and ring 4 past the outer one smell 0), 0 if none.
+    ring_values = (0.0, *config.odor_values, 0.0)
+    for bits in range(K.RING_SETS):
+        present = [v for r, v in enumerate(ring_values) if bits >> r & 1]
+        p[K.P_ODOR_TABLE + bits] = max(present, default=0.0)
     p[K.P_INV_W] = 1.0 / p[K.P_WIDTH]
     p[K.P_INV_H] = 1.0 / p[K.P_HEIGHT]
     p[K.P_INV_ODOR] = 1.0 / p[K.P_ODOR_NORM]
@@ -70,6 +74,30 @@ def param_row(config: EnvConfig) -> np.ndarray:
     p[K.P_SAFE2] = p[K.P_SAFE] * p[K.P_SAFE]
     p[K.P_AVOID2] = p[K.P_AVOID] * p[K.P_AVOID]
     return p
+
+
+class RewardComponents(Mapping):
+    """info["reward_components"] of a step: component name -> its [B] column of the step's
+    components [B, C], a view made on access (building a dict of all seven views costs ~1 µs,
+    ~1 % of a step at B = 1024)."""
+
+    __slots__ = ("_comps",)
+    _COLUMN = {name: c for c, name in enumerate(K.COMPONENTS)}
+
+    def __init__(self, comps: np.ndarray) -> None:
+        self._comps = comps
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._comps[:, self._COLUMN[name]]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(K.COMPONENTS)
+
+    def __len__(self) -> int:
+        return K.N_COMPONENTS
+
+    def __repr__(self) -> str:
+        return f"RewardComponents({dict(self)!r})"
 
 
 def _wrap_headings(heading: np.ndarray) -> np.ndarray:
@@ -288,12 +316,7 @@ class BatchedSearchEnv:
         sensor = np.empty((self.num_envs, self.n_agents))
         odor = np.empty((self.num_envs, self.n_agents))
         self._step(actions, obs, reward, comps, sensor, odor)
-        info = {
-            # Column views; both sides have N_COMPONENTS, and a strict zip costs 40 % more.
-            "reward_components": dict(zip(K.COMPONENTS, comps.T, strict=False)),
-            "sensor": sensor,
-            "odor": odor,
-        }
+        info = {"reward_components": RewardComponents(comps), "sensor": sensor, "odor": odor}
         return obs, reward, self._terminated.copy(), self._truncated.copy(), info
 
     def step_into(self, actions: Any, obs: np.ndarray, reward: np.ndarray) -> None:
@@ -363,6 +386,8 @@ class BatchedSearchEnv:
             self._sensor,
             self._odor,
             obs,
+            self._sensor,
+            self._odor,
         )
         return obs
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit, prange
+from numba import njit, prange, uint64
 
 from mtsearch.env.generator import episode_targets
 from mtsearch.rng import uniform
@@ -52,16 +52,18 @@ P_HEADING0 = 21
 P_DETER = 22
 P_MODE = 23
 P_EDGE2 = 24  # 4 squared odor-ring edges, columns 24..27
-P_ODOR = 28  # 3 ring values, columns 28..30
 # Reciprocals and products the kernels need every step, computed once (same IEEE values).
-P_INV_W = 31  # 1 / m
-P_INV_H = 32  # 1 / n
-P_INV_ODOR = 33  # 1 / P_ODOR_NORM
-P_GAIN = 34  # R_s·f_a·V_R of Eq. 3
-P_BETA_PI = 35  # β / π of Eq. 6
-P_SAFE2 = 36  # R_s²
-P_AVOID2 = 37  # D_a²
-N_PARAMS = 38
+P_INV_W = 28  # 1 / m
+P_INV_H = 29  # 1 / n
+P_INV_ODOR = 30  # 1 / P_ODOR_NORM
+P_GAIN = 31  # R_s·f_a·V_R of Eq. 3
+P_BETA_PI = 32  # β / π of Eq. 6
+P_SAFE2 = 33  # R_s²
+P_AVOID2 = 34  # D_a²
+# The odor of each of the RING_SETS ring bit sets of _scan (bit 5 masked off), columns 35..66.
+P_ODOR_TABLE = 35
+RING_SETS = 32
+N_PARAMS = P_ODOR_TABLE + RING_SETS
 
 # Planes of the agent state agents[N_PLANES, N, B].
 A_X = 0
@@ -87,8 +89,9 @@ M_CLOSEST2 = 1
 N_MOVED = 2
 
 # Live lists are padded to a multiple of this many slots with copies of their last target, so
-# the vectorized scan loop runs even for a handful of targets.
-LIVE_BLOCK = 8
+# the vectorized scan loop runs even for a handful of targets; one vector of four doubles, as
+# most envs have few live targets left (8 measured ~2 % slower at B = 1024).
+LIVE_BLOCK = 4
 
 # Columns of the reward components [B, N_COMPONENTS], in summation order.
 COMPONENTS = ("movement", "odor", "find", "all_found", "boundary", "collision", "presence")
@@ -137,28 +140,15 @@ def _scan(b, p, params, agents, live_xy, n_live, rings):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _odor(b, p, params, rings, odor):
-    """Each agent's odor from its ring bits: the max ring value over live targets (SPEC §1
-    step 6), 0 if none; returns the sum over agents. Selects, not branches: the bits vary
-    from agent to agent and step to step, so branches on them would be mispredicted."""
-    # The value of each ring index (Eq. 5): 0 inside the innermost edge and past the outer one.
-    v0 = params[p, P_ODOR]
-    v1 = params[p, P_ODOR + 1]
-    v2 = params[p, P_ODOR + 2]
+    """Each agent's odor from its ring bits (SPEC §1 step 6), looked up in the config's table
+    (param_row: the max ring value over live targets, 0 if none); returns the sum over agents.
+    A lookup, as the bits vary from agent to agent and step to step: selecting the max among
+    the rings present costs a chain of dependent compares per agent."""
     total = 0.0
     for i in range(rings.shape[1]):
-        bits = rings[b, i]
-        best = 0.0 if bits & 1 else -math.inf
-        c = v0 if bits & 2 else -math.inf
-        best = c if c > best else best
-        c = v1 if bits & 4 else -math.inf
-        best = c if c > best else best
-        c = v2 if bits & 8 else -math.inf
-        best = c if c > best else best
-        c = 0.0 if bits & 16 else -math.inf
-        best = c if c > best else best
-        best = 0.0 if best == -math.inf else best  # no live target
-        odor[b, i] = best
-        total += best
+        smelled = params[p, P_ODOR_TABLE + (rings[b, i] & (RING_SETS - 1))]
+        odor[b, i] = smelled
+        total += smelled
     return total
 
 
@@ -189,40 +179,6 @@ def _relist(b, target_pos, found, live, live_xy, n_live):
             n += 1
     n_live[b] = n
     _pad(b, live_xy, n)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _observe(b, envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs, sensor_out, odor_out):
-    """Observation rows of env b (SPEC §1 layout), and copies of its sensor and odor into
-    sensor_out and odor_out (one load each for both: the stores may alias them for the compiler,
-    so a second loop would load again; observe_kernel passes sensor and odor themselves)."""
-    n_agents = agents.shape[1]
-    inv_w = envp[E_INV_W, b]
-    inv_h = envp[E_INV_H, b]
-    frac = (n_targets - n_live[b]) / n_targets
-    tt = t[b] / t_max
-    inv_odor = envp[E_INV_ODOR, b]
-    for i in range(n_agents):
-        xi = agents[A_X, i, b]
-        yi = agents[A_Y, i, b]
-        obs[b, i, 0] = xi * inv_w
-        obs[b, i, 1] = yi * inv_h
-        obs[b, i, 2] = agents[A_COS, i, b]
-        obs[b, i, 3] = agents[A_SIN, i, b]
-        k = 4
-        for j in range(n_agents):
-            if j != i:
-                obs[b, i, k] = (agents[A_X, j, b] - xi) * inv_w
-                obs[b, i, k + 1] = (agents[A_Y, j, b] - yi) * inv_h
-                k += 2
-        sensed = sensor[b, i]
-        smelled = odor[b, i]
-        obs[b, i, k] = sensed
-        obs[b, i, k + 1] = smelled * inv_odor
-        obs[b, i, k + 2] = frac
-        obs[b, i, k + 3] = tt
-        sensor_out[b, i] = sensed
-        odor_out[b, i] = smelled
 
 
 @njit(cache=True, error_model="numpy")
@@ -328,11 +284,45 @@ def refresh_kernel(params, pidx, agents, target_pos, found, live, live_xy, n_liv
         _odor(b, p, params, rings, odor)
 
 
+# Not inlined into step_kernel: on its own the pass keeps its pointers in registers.
 @njit(cache=True, error_model="numpy")
-def observe_kernel(envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs):
-    """Observations [B, N, D] of all envs, a function of the state alone."""
+def observe_kernel(
+    envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs, sensor_out, odor_out
+):
+    """Observations [B, N, D] of all envs (SPEC §1 layout), a function of the state alone, and
+    copies of sensor and odor into sensor_out and odor_out (one load each for both: the stores
+    may alias them for the compiler, so a second loop would load again; observe() passes
+    sensor and odor themselves)."""
+    n_agents = agents.shape[1]
+    # Unsigned column offsets: a signed one costs a negative-index check on every store.
+    tail = uint64(2 * n_agents + 2)  # sensor, odor, found fraction, time
     for b in range(obs.shape[0]):
-        _observe(b, envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs, sensor, odor)
+        inv_w = envp[E_INV_W, b]
+        inv_h = envp[E_INV_H, b]
+        inv_odor = envp[E_INV_ODOR, b]
+        frac = (n_targets - n_live[b]) / n_targets
+        tt = t[b] / t_max
+        for i in range(n_agents):
+            xi = agents[A_X, i, b]
+            yi = agents[A_Y, i, b]
+            obs[b, i, 0] = xi * inv_w
+            obs[b, i, 1] = yi * inv_h
+            obs[b, i, 2] = agents[A_COS, i, b]
+            obs[b, i, 3] = agents[A_SIN, i, b]
+            k = uint64(4)
+            for j in range(n_agents):
+                if j != i:
+                    obs[b, i, k] = (agents[A_X, j, b] - xi) * inv_w
+                    obs[b, i, k + uint64(1)] = (agents[A_Y, j, b] - yi) * inv_h
+                    k += uint64(2)
+            sensed = sensor[b, i]
+            smelled = odor[b, i]
+            obs[b, i, tail] = sensed
+            obs[b, i, tail + uint64(1)] = smelled * inv_odor
+            obs[b, i, tail + uint64(2)] = frac
+            obs[b, i, tail + uint64(3)] = tt
+            sensor_out[b, i] = sensed
+            odor_out[b, i] = smelled
 
 
 # Not inlined: compiled inside step_kernel the loop does not vectorize (LLVM then sees it
@@ -472,11 +462,12 @@ def step_kernel(
     n_agents, n_batch = agents.shape[1], agents.shape[2]
     n_targets = found.shape[1]
     # Each agent's yaw row, looked up first: a load at a data-dependent index inside the move
-    # loop would keep it from vectorizing.
+    # loop would keep it from vectorizing. Unsigned indices skip the negative-index checks
+    # (step_checked has checked the actions; pidx is built non-negative).
     for i in range(n_agents):
         for b in range(n_batch):
-            a = actions[b, i]
-            p = pidx[b]
+            a = uint64(actions[b, i])
+            p = uint64(pidx[b])
             yawed[0, i, b] = yaw[p, a, 0]
             yawed[1, i, b] = yaw[p, a, 1]
             yawed[2, i, b] = yaw[p, a, 2]
@@ -579,21 +570,9 @@ def step_kernel(
         reward[b] = movement + odor_sum + find + all_bonus + boundary + collision + presence
 
     # One pass writes the fresh outputs of every env, finished or not.
-    for b in range(n_batch):
-        _observe(
-            b,
-            envp,
-            t_max,
-            n_targets,
-            agents,
-            n_live,
-            t,
-            sensor,
-            odor,
-            obs,
-            sensor_out,
-            odor_out,
-        )
+    observe_kernel(
+        envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs, sensor_out, odor_out
+    )
 
 
 @njit(cache=True, error_model="numpy")

@@ -18,7 +18,14 @@ def test_shapes_and_dims():
     assert obs.shape == (5, 4, 14) and obs.dtype == np.float64
     obs, reward, term, trunc, info = env.step(np.zeros((5, 4), np.int64))
     assert reward.shape == term.shape == trunc.shape == (5,)
-    assert set(info["reward_components"]) == set(COMPONENTS)
+    comps = info["reward_components"]
+    assert list(comps) == list(COMPONENTS) and len(comps) == len(COMPONENTS)
+    assert all(comps[k].shape == (5,) for k in comps) and "odor" in comps and "x" not in comps
+    np.testing.assert_array_equal(sum(comps.values()), reward)
+    with pytest.raises(TypeError):
+        comps["odor"] = reward  # read-only: the step's record
+    with pytest.raises(KeyError):
+        comps["x"]
     assert info["sensor"].shape == info["odor"].shape == (5, 4)
     assert env.state().shape == (5, 35)
     assert env.agent_pos.shape == (5, 4, 2) and env.target_pos.shape == (5, 6, 2)
