@@ -279,12 +279,34 @@ def build_report(
         lines.append("None recorded (results/deviations.json is empty).")
     lines.append("")
     if timings:
-        lines += ["## Wall time on this machine", "", "| section | seconds |", "|---|---|"]
-        for sec, t in timings.items():
-            total = t.get("total_s", t) if isinstance(t, Mapping) else t
-            lines.append(f"| {sec} | {float(total):.1f} |")
-        lines.append("")
+        lines += _timings_table(timings)
     return "\n".join(lines)
+
+
+def _timings_table(timings: Mapping[str, Any]) -> list[str]:
+    """Wall time per section (timings.json): the calls' training time, the notebook, and the
+    compute the stored runs took (summed over runs, so parallel workers add up)."""
+    lines = [
+        "## Wall time on this machine",
+        "",
+        "Training time sums the `make reproduce` calls that trained the section (resumed or one "
+        "algorithm at a time); run compute sums the stored runs' own training time.",
+        "",
+        "| section | runs stored | training (h) | notebook (s) | run compute (h) | workers |",
+        "|---|---|---|---|---|---|",
+    ]
+    for sec, t in timings.items():
+        stored = f"{t['runs_stored']} of {t['runs']}" if "runs_stored" in t else t.get("runs", "—")
+        train = f"{t.get('train_s', 0.0) / 3600:.2f}" + (
+            " (incl. an unfinished call)" if t.get("in_progress") else ""
+        )
+        compute = f"{t['run_wall_s'] / 3600:.2f}" if "run_wall_s" in t else "—"
+        lines.append(
+            f"| {sec} | {stored} | {train} | {t.get('notebook_s', 0.0):.1f} | {compute} "
+            f"| {t.get('workers', '—')} |"
+        )
+    lines.append("")
+    return lines
 
 
 def write_report(results_dir: str | Path, profile: str, **kwargs: Any) -> Path:

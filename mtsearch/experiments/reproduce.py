@@ -161,6 +161,37 @@ def _scrub_paths(notebook: Path) -> None:
     nbformat.write(nb, notebook)
 
 
+TICK_S = 60.0  # how often a training call records its time so far
+
+
+class _TrainClock:
+    """Progress callback of one section's training call that also records, every TICK_S, the
+    section's training time so far (marked in_progress), so a killed call loses at most that."""
+
+    def __init__(self, path: Path, sec: str, base: dict[str, Any], t0: float, update) -> None:
+        self.path, self.sec, self.base, self.t0, self.update = path, sec, base, t0, update
+        self.last = t0
+
+    def progress(self, episodes: int) -> None:
+        self.update(episodes)
+        now = time.perf_counter()
+        if now - self.last >= TICK_S:
+            self.last = now
+            train_s = self.base.get("train_s", 0.0) + now - self.t0
+            entry = {**self.base, "train_s": train_s, "in_progress": True}
+            entry["total_s"] = train_s + self.base.get("notebook_s", 0.0)
+            _record_timings(self.path, self.sec, entry)
+
+
+def _record_timings(path: Path, sec: str, entry: dict[str, Any]) -> dict[str, Any]:
+    """Set one section's entry of timings.json, read again first: another call may have
+    written other sections since this one started."""
+    timings = read_timings(path)
+    timings[sec] = entry
+    _write_json(path, timings)
+    return timings
+
+
 def read_timings(path: Path) -> dict[str, Any]:
     """timings.json as a dict ({} if absent); a corrupt file is one clear error naming it."""
     if not path.exists():
@@ -199,16 +230,21 @@ def main(args: argparse.Namespace) -> int:
     counted = {s.key for s in missing}
     total = sum(int(s.algo_config.get("episodes", 1)) for s in missing)
     timings_path = results_dir / "timings.json"
-    timings = read_timings(timings_path)
+    timings = read_timings(timings_path)  # checked before any training
     print(
         f"profile {profile.name}: {len(missing)} runs to train into {store.root} "
         f"({'dask ' + address if address else f'{args.workers} local worker(s)'})"
     )
     bar = tqdm(total=total, unit="ep", desc="training", dynamic_ncols=True, smoothing=0.05)
+    machine = f"{platform.machine()} {os.cpu_count()} cpus, {platform.platform()}"
     try:
         for sec in sections:
             bar.set_postfix_str(f"§{sec} training")
+            # This call's time adds to what earlier calls (resumed, or one algorithm at a time)
+            # recorded; written while it trains too, so a killed call keeps its time.
+            base = read_timings(timings_path).get(sec, {})
             t0 = time.perf_counter()
+            clock = _TrainClock(timings_path, sec, base, t0, bar.update)
             if sec == SENSITIVITY:
 
                 def grow(stage_b):
@@ -224,7 +260,7 @@ def main(args: argparse.Namespace) -> int:
                     args.workers,
                     args.scheduler,
                     args.device,
-                    bar.update,
+                    clock.progress,
                     args.seeds,
                     on_selected=grow,
                 )
@@ -239,7 +275,7 @@ def main(args: argparse.Namespace) -> int:
                     args.workers,
                     args.scheduler,
                     args.device,
-                    progress=bar.update,
+                    progress=clock.progress,
                 )
             t1 = time.perf_counter()
             bar.set_postfix_str(f"§{sec} notebook")
@@ -255,29 +291,29 @@ def main(args: argparse.Namespace) -> int:
                 },
             )
             t2 = time.perf_counter()
-            # Calls that train add their time (a section may be trained in several calls,
-            # resumed or one algorithm at a time); a call that trains nothing adds none.
-            # Read again: another call may have finished a section since this one started.
-            timings = read_timings(timings_path)
-            prev = timings.get(sec, {})
-            train_s = prev.get("train_s", 0.0) + (t1 - t0 if trained or not prev else 0.0)
+            # A call that trains nothing adds no training time.
+            train_s = base.get("train_s", 0.0) + (t1 - t0 if trained or not base else 0.0)
             stored = [s for s in specs if store.has(s)]
-            timings[sec] = {
-                "train_s": train_s,
-                "notebook_s": t2 - t1,
-                "total_s": train_s + t2 - t1,
-                "runs": len(specs),
-                "runs_trained": prev.get("runs_trained", 0) + len(trained),
-                "runs_stored": len(stored),
-                # Per-run training time from the run files: compute, whichever call trained it.
-                "run_wall_s": sum(store.wall_time_s(s) for s in stored),
-                "episodes": profile.episodes,
-                "max_steps": profile.max_steps,
-                "workers": args.workers,
-                "scheduler": address,
-                "machine": f"{platform.machine()} {os.cpu_count()} cpus, {platform.platform()}",
-            }
-            _write_json(timings_path, timings)
+            timings = _record_timings(
+                timings_path,
+                sec,
+                {
+                    "train_s": train_s,
+                    "notebook_s": t2 - t1,
+                    "total_s": train_s + t2 - t1,
+                    "runs": len(specs),
+                    "runs_trained": base.get("runs_trained", 0) + len(trained),
+                    "runs_stored": len(stored),
+                    # Per-run training time from the run files: compute, whichever call
+                    # trained it.
+                    "run_wall_s": sum(store.wall_time_s(s) for s in stored),
+                    "episodes": profile.episodes,
+                    "max_steps": profile.max_steps,
+                    "workers": args.workers,
+                    "scheduler": address,
+                    "machine": machine,
+                },
+            )
     finally:
         bar.close()
     report = write_report(results_dir, profile.name, timings=timings)

@@ -14,6 +14,18 @@ from mtsearch.experiments.report import build_report, write_report
 from mtsearch.experiments.section import run_section
 from mtsearch.runs import RunStore
 
+TIMINGS = {
+    "5.2.1": {
+        "train_s": 7200.0,
+        "notebook_s": 12.5,
+        "runs": 50,
+        "runs_stored": 50,
+        "run_wall_s": 14400.0,
+        "workers": 2,
+    },
+    "5.4": {"train_s": 1800.0, "runs": 3, "in_progress": True},
+}
+
 
 def _fill(results_dir, section, seeds=2):
     store = RunStore(results_dir / "runs")
@@ -100,7 +112,7 @@ def test_report_covers_every_section(fake_results, tmp_path):
         "evidence": "fake evidence",
     }
     dev.write_text(json.dumps([rec]))
-    text = build_report(root, "quick", timings={"5.2.1": {"total_s": 12.5}}, deviations_path=dev)
+    text = build_report(root, "quick", timings=TIMINGS, deviations_path=dev)
     assert "Not the paper's budget" in text
     for title in ("§5.2.1", "§5.2.2", "§5.2.3", "§5.3", "§5.4"):
         assert f"## {title}" in text
@@ -112,7 +124,8 @@ def test_report_covers_every_section(fake_results, tmp_path):
         in text
     )
     assert "![fig8](5.2.1/figures/fig8.png)" in text
-    assert "| 5.2.1 | 12.5 |" in text
+    assert "| 5.2.1 | 50 of 50 | 2.00 | 12.5 | 4.00 | 2 |" in text
+    assert "| 5.4 | 3 | 0.50 (incl. an unfinished call) | 0.0 | — | — |" in text
     counts = [
         c["verdict"]
         for s in ("5.2.1", "5.2.2", "5.3")

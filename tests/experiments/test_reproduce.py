@@ -106,3 +106,25 @@ def test_corrupt_timings_file_is_one_clear_error(tmp_path):
     (tmp_path / "timings.json").write_text("[1, 2]")
     res = _reproduce(tmp_path)
     assert res.returncode == 1 and "not a timings file" in res.stderr
+
+
+def test_a_training_call_records_its_time_while_it_runs(tmp_path, monkeypatch):
+    from mtsearch.experiments import reproduce
+
+    path = tmp_path / "timings.json"
+    path.write_text(json.dumps({"5.3": {"train_s": 10.0, "notebook_s": 2.0}, "5.4": {"x": 1}}))
+    monkeypatch.setattr(reproduce, "TICK_S", 0.0)
+    seen = []
+    base = reproduce.read_timings(path)["5.3"]
+    clock = reproduce._TrainClock(
+        path, "5.3", base, reproduce.time.perf_counter() - 5.0, seen.append
+    )
+    clock.progress(3)
+    got = reproduce.read_timings(path)
+    assert seen == [3] and got["5.4"] == {"x": 1}  # other sections kept
+    entry = got["5.3"]
+    assert entry["in_progress"] is True and 15.0 <= entry["train_s"] < 60.0
+    assert entry["total_s"] == pytest.approx(entry["train_s"] + 2.0)
+    monkeypatch.setattr(reproduce, "TICK_S", 3600.0)
+    clock.progress(1)  # within the tick: nothing written
+    assert reproduce.read_timings(path)["5.3"] == entry
