@@ -129,9 +129,11 @@ def difference_ci(
 
 
 def check_claim(claim: Claim, lookup: Lookup) -> Check:
-    """Ordering claims: each pair (A, B) says metric(A) > metric(B). Reproduced when our means
-    agree on every pair; not reproduced when the CI of some difference lies at or below 0;
-    otherwise our seeds cannot separate them. Threshold claims use the SPEC §6 band."""
+    """Ordering claims: each pair (A, B) says metric(A) > metric(B). Not reproduced when the CI
+    of some difference lies at or below 0, even while other pairs have no runs yet (the claim is
+    a conjunction: one false pair refutes it); reproduced when every pair has runs and our means
+    agree on each; otherwise cannot be judged (runs missing, or seeds cannot separate a pair).
+    Threshold claims use the SPEC §6 band, row by row in the same way."""
     if not claim.checkable:
         reason = claim.reason or "a statement about one figure's trajectory; shown, not scored"
         return Check(
@@ -140,21 +142,12 @@ def check_claim(claim: Claim, lookup: Lookup) -> Check:
     metric = our_metric(claim.metric)
     if claim.kind == "threshold":
         return _check_threshold(claim, metric, lookup)
-    diffs = []
+    diffs, missing = [], []
     for a, b in claim.pairs:
         sa, sb = lookup(claim.section, a, metric), lookup(claim.section, b, metric)
         if not (_has_mean(sa) and _has_mean(sb)):
-            missing = b if _has_mean(sa) else a
-            return Check(
-                claim.id,
-                claim.kind,
-                CANNOT_JUDGE,
-                claim.text,
-                None,
-                None,
-                f"no runs for {missing}",
-                claim.section,
-            )
+            missing.append(b if _has_mean(sa) else a)
+            continue
         diffs.append((a, b, *difference_ci(sa["per_seed"], sb["per_seed"])))
     ours = [d for *_, d, _, _ in diffs]
     ci = [[lo, hi] for *_, lo, hi in diffs]
@@ -163,7 +156,10 @@ def check_claim(claim: Claim, lookup: Lookup) -> Check:
     if contradicted:
         verdict = NOT_REPRODUCED
         a, b, d, lo, hi = contradicted[0]
-        detail = f"{_pair(a, b)} = {d:.4g}, CI [{lo:.4g}, {hi:.4g}] <= 0"
+        detail = f"{_pair(a, b)} = {d:.4g}, CI [{lo:.4g}, {hi:.4g}] <= 0" + _not_run(missing)
+    elif missing:
+        verdict = CANNOT_JUDGE
+        detail = f"no runs for {missing[0]}"
     elif disagree:
         verdict = CANNOT_JUDGE
         a, b, d, lo, hi = disagree[0]
@@ -177,23 +173,22 @@ def check_claim(claim: Claim, lookup: Lookup) -> Check:
     return Check(claim.id, claim.kind, verdict, claim.text, ours, ci, detail, claim.section)
 
 
+def _not_run(missing: Sequence[Selector]) -> str:
+    """Note on a refuted claim whose other pairs or rows have no runs yet."""
+    if not missing:
+        return ""
+    return f" (already refuted; {len(missing)} more not run yet, e.g. {_name(missing[0])})"
+
+
 def _check_threshold(claim: Claim, metric: str, lookup: Lookup) -> Check:
-    means, bands = [], []
+    means, bands, missing = [], [], []
     verdict = REPRODUCED
     detail = ""
     for sel in claim.rows:
         stat = lookup(claim.section, sel, metric)
         if not _has_mean(stat):
-            return Check(
-                claim.id,
-                claim.kind,
-                CANNOT_JUDGE,
-                claim.text,
-                None,
-                None,
-                f"no runs for {sel}",
-                claim.section,
-            )
+            missing.append(sel)
+            continue
         mean = float(stat["mean"])
         lo, hi = band(stat, metric, int(sel["n_targets"])) if metric in BANDED else _ci(stat)
         means.append(mean)
@@ -210,7 +205,11 @@ def _check_threshold(claim: Claim, metric: str, lookup: Lookup) -> Check:
                 f"{_name(sel)}: mean {mean:.4g} not {claim.direction} {claim.bound:g}, "
                 "but its band reaches past it"
             )
-    if verdict == REPRODUCED:
+    if verdict == NOT_REPRODUCED:
+        detail += _not_run(missing)
+    elif missing:
+        verdict, detail = CANNOT_JUDGE, f"no runs for {missing[0]}"
+    elif verdict == REPRODUCED:
         detail = f"all {len(means)} means {claim.direction} {claim.bound:g}"
     return Check(claim.id, claim.kind, verdict, claim.bound, means, bands, detail, claim.section)
 

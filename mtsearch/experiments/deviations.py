@@ -2,8 +2,10 @@
 
 `python -m mtsearch.experiments.deviations --section 5.2.1 --reason ... --evidence ...` adds a
 record for every check of the section that is "not reproduced" and not recorded yet; the paper
-value, ours and the CI come from the committed metrics, never typed by hand. Records whose
-check reproduces again are listed, not deleted: the strict xfail of the band test flags them.
+value, ours and the CI come from the committed metrics, never typed by hand. Records of checks
+still not reproduced get their numbers refreshed (more runs may have arrived since); records
+whose check reproduces again are listed, not deleted: the strict xfail of the band test flags
+them.
 """
 
 from __future__ import annotations
@@ -58,6 +60,21 @@ def new_records(
     ]
 
 
+def refresh_numbers(checks: Sequence[Check], recorded: dict) -> int:
+    """Set paper, ours and ci of each record whose check is still not reproduced to the
+    check's current numbers (reason and evidence stay); returns how many changed."""
+    changed = 0
+    for c in checks:
+        rec = recorded.get(c.id)
+        if rec is None or c.verdict != NOT_REPRODUCED:
+            continue
+        now = {"paper": _plain(c.paper), "ours": _plain(c.ours), "ci": _plain(c.ci)}
+        if any(rec.get(k) != v for k, v in now.items()):
+            rec.update(now)
+            changed += 1
+    return changed
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mtsearch.experiments.deviations")
     parser.add_argument("--section", action="append", required=True, help="e.g. 5.2.1")
@@ -73,9 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         parser.error(str(err))
     stale = [c.id for c in checks if c.id in recorded and c.verdict == REPRODUCED]
+    refreshed = refresh_numbers(checks, recorded)
     records = [*recorded.values(), *added]
     path.write_text(json.dumps(records, indent=1) + "\n")
-    print(f"{path.name}: {len(added)} added, {len(records)} recorded")
+    print(f"{path.name}: {len(added)} added, {refreshed} refreshed, {len(records)} recorded")
     for cid in stale:
         print(f"reproduces again, remove its record: {cid}")
     return 0

@@ -101,12 +101,18 @@ def test_missing_cell_cannot_be_judged():
     claim = PAPER.claim("5.2.1-best-distributed-succ")
     res = check_claim(claim, _lookup({0.95: [50.0, 50.0]}))
     assert res.verdict == CANNOT_JUDGE and "no runs" in res.detail
+    res = check_claim(claim, _lookup({0.95: [50.0, 50.0], 1.00: [40.0, 40.0]}))
+    assert res.verdict == CANNOT_JUDGE and "no runs" in res.detail  # holds so far
+    # one pair already against the paper refutes the whole ordering, runs missing or not
+    res = check_claim(claim, _lookup({0.95: [35.0, 35.0], 1.00: [40.0, 40.0]}))
+    assert res.verdict == NOT_REPRODUCED and "3 more not run yet" in res.detail
+    assert res.ours == [-5.0]
 
 
 def test_threshold_claim():
     claim = PAPER.claim("5.2.3-at-15-succ-above-60")
 
-    def lk(mean):
+    def lk(mean, agents=(3, 5)):
         cells = [
             {
                 "where": {
@@ -118,13 +124,16 @@ def test_threshold_claim():
                 },
                 "paper": {"succ": _stat(mean)},
             }
-            for n in (3, 5)
+            for n in agents
         ]
         return make_lookup({"5.2.3": cells})
 
     assert check_claim(claim, lk(65.0)).verdict == REPRODUCED
     assert check_claim(claim, lk(55.0)).verdict == CANNOT_JUDGE  # band [45, 65] reaches past 60
     assert check_claim(claim, lk(45.0)).verdict == NOT_REPRODUCED  # band [35, 55]
+    half = check_claim(claim, lk(45.0, agents=(3,)))  # the 5-agent row not run yet
+    assert half.verdict == NOT_REPRODUCED and "1 more not run yet" in half.detail
+    assert check_claim(claim, lk(65.0, agents=(3,))).verdict == CANNOT_JUDGE
 
 
 def test_qualitative_claims_cannot_be_judged_with_their_reason():

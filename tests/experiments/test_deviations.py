@@ -3,7 +3,7 @@ import json
 import pytest
 
 from mtsearch.experiments.bands import CANNOT_JUDGE, NOT_REPRODUCED, REPRODUCED, Check
-from mtsearch.experiments.deviations import main, new_records
+from mtsearch.experiments.deviations import main, new_records, refresh_numbers
 
 
 def _check(cid, verdict, section="5.2.1"):
@@ -38,4 +38,14 @@ def test_cli_without_results_records_nothing_and_keeps_old_records(tmp_path, cap
     argv = ["--section", "5.2.1", "--reason", "r", "--evidence", "e"]
     assert main([*argv, "--results-dir", str(tmp_path)]) == 0
     assert json.loads((tmp_path / "deviations.json").read_text()) == [old]
-    assert "0 added, 1 recorded" in capsys.readouterr().out
+    assert "0 added, 0 refreshed, 1 recorded" in capsys.readouterr().out
+
+
+def test_records_of_checks_still_failing_get_current_numbers():
+    old = {"paper": 69.41, "ours": 10.0, "ci": [0, 20], "reason": "r", "evidence": "e"}
+    recorded = {"a": dict(old), "b": dict(old), "c": dict(old)}
+    checks = [_check("a", NOT_REPRODUCED), _check("b", REPRODUCED), _check("d", NOT_REPRODUCED)]
+    assert refresh_numbers(checks, recorded) == 1
+    assert recorded["a"] == {**old, "ours": 14.5, "ci": [4.5, 24.5]}
+    assert recorded["b"] == recorded["c"] == old  # reproduces again / no check: left as is
+    assert refresh_numbers(checks, recorded) == 0
