@@ -17,12 +17,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
+from mtsearch.experiments.grids import HEURISTICS  # noqa: E402
+
 if TYPE_CHECKING:
     from mtsearch.experiments.section import CellResult, SectionResult
 
 AGENT_COLORS = ("tab:green", "tab:red", "tab:purple", "tab:blue", "tab:brown")
 CURVE_KEYS = (("targets_found", "average targets"), ("reward", "average reward"))
 TIME_KEY = ("length", "episode length (steps)")
+# Levels of the policies that do not learn: greys, apart from the learners' colour cycle.
+REFERENCE_STYLES = (("tab:gray", ":"), ("black", "--"))
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
@@ -54,8 +58,11 @@ def plot_curves(
     path: Path,
     title: str,
     keys: Sequence[tuple[str, str]] = CURVE_KEYS,
+    references: Sequence[tuple[str, CellResult]] = (),
 ) -> Path:
-    """One panel per curve key, one line per labelled cell, band = min..max over seeds."""
+    """One panel per curve key, one line per labelled cell, band = min..max over seeds.
+    References (policies that do not learn) are dashed levels across the whole x range: their
+    mean over every episode, band = min..max of the per-seed means."""
     fig, axes = plt.subplots(1, len(keys), figsize=(5.2 * len(keys), 3.8), squeeze=False)
     for ax, (key, ylabel) in zip(axes[0], keys, strict=True):
         for label, cr in groups:
@@ -66,6 +73,12 @@ def plot_curves(
             x = np.arange(1, mean.size + 1)
             (line,) = ax.plot(x, mean, label=label, lw=1.2)
             ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+        for (label, cr), (color, ls) in zip(references, REFERENCE_STYLES, strict=False):
+            levels = [float(np.mean(r.curves[key])) for r in cr.runs if key in r.curves]
+            if not levels:
+                continue
+            ax.axhline(np.mean(levels), color=color, ls=ls, lw=1.0, label=f"{label} (reference)")
+            ax.axhspan(min(levels), max(levels), color=color, alpha=0.08, lw=0)
         ax.set_xlabel("episode")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
@@ -263,7 +276,11 @@ def section_figures(res: SectionResult) -> dict[str, Path]:
     elif sec == "5.4":
         groups = [(c.cell.where["algo"], c) for c in cells]
         figs["fig15"] = plot_curves(
-            groups, out_dir / "fig15.png", "fig15: algorithms, 3 x 15 distributed", keys3
+            [g for g in groups if g[0] not in HEURISTICS],
+            out_dir / "fig15.png",
+            "fig15: algorithms, 3 x 15 distributed",
+            keys3,
+            references=[g for g in groups if g[0] in HEURISTICS],
         )
         figs["fig16"] = plot_algorithm_trajectories(cells, out_dir / "fig16.png")
     return figs
