@@ -198,9 +198,10 @@ def build_report(
         "value lies in our CI widened to at least ±10 points (±10 % of N_T for avg_tgt); "
         "reward and time columns are shown without a band. An ordering claim reproduces when "
         "our means agree on every compared pair, is not reproduced when the 95 % CI of a "
-        "difference lies at or below zero, and cannot be judged when our seeds cannot separate "
-        "the cells. The paper's avg_time unit is unknown: ours is the mean episode length in "
-        "steps.",
+        "difference lies at or below zero (one such pair refutes it, even while other pairs "
+        "are not trained yet), and cannot be judged when a pair has no runs or our seeds "
+        "cannot separate the cells. The paper's avg_time unit is unknown: ours is the mean "
+        "episode length in steps.",
         "",
     ]
     all_checks = [c for d in sections.values() for c in d["checks"]]
