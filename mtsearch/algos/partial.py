@@ -17,7 +17,7 @@ import shutil
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -53,20 +53,43 @@ def buffered_partial_path(checkpoint_dir: str | os.PathLike[str], members: Seque
     return Path(checkpoint_dir) / f"{task_id(members)}.buffer.npz"
 
 
-def partial_tasks(checkpoint_dir: str | os.PathLike[str]) -> list[tuple[list[str], int]]:
-    """(members, episodes done) of each partial file under checkpoint_dir, so a planner can keep
-    those tasks whole. A file whose header cannot be read is left out here: the trainer that
-    meets it raises PartialStateError naming it."""
+class PartialTask(NamedTuple):
+    """What a partial file's header says of its task."""
+
+    members: list[str]
+    episode: int  # training episodes done
+    wall_s: float  # training wall seconds so far
+
+
+_READ_ERRORS = (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile)
+
+
+def _read(path: Path, with_arrays: bool) -> tuple[Any, dict[str, np.ndarray]]:
+    """(header, arrays) of a partial file; arrays stay unread unless asked for."""
+    with np.load(path, allow_pickle=False) as data:
+        header = json.loads(str(data[_META][()]))
+        arrays = {n: data[n] for n in data.files if n != _META} if with_arrays else {}
+    return header, arrays
+
+
+def partial_tasks(checkpoint_dir: str | os.PathLike[str]) -> list[PartialTask]:
+    """The task of each partial file under checkpoint_dir, so a planner can keep those tasks
+    whole and a report can show their progress. A file whose header cannot be read is left
+    out here: the trainer that meets it raises PartialStateError naming it."""
     found = []
     for path in sorted(Path(checkpoint_dir).glob("*.npz")):
         try:
-            with np.load(path, allow_pickle=False) as data:
-                header = json.loads(str(data[_META][()]))
-            members, episode = header["members"], int(header.get("episode", 0))
-        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+            header, _ = _read(path, with_arrays=False)
+            members = header["members"]
+            task = PartialTask(
+                [str(m) for m in members],
+                int(header.get("episode", 0)),
+                float(header.get("wall_s", 0.0)),
+            )
+        except _READ_ERRORS:
             continue
         if isinstance(members, list) and path.name.startswith(task_id(members)):
-            found.append(([str(m) for m in members], episode))
+            found.append(task)
     return found
 
 
@@ -114,10 +137,8 @@ def load_partial(
         )
 
     try:
-        with np.load(path, allow_pickle=False) as data:
-            header = json.loads(str(data[_META][()]))
-            arrays = {name: data[name] for name in data.files if name != _META}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        header, arrays = _read(path, with_arrays=True)
+    except _READ_ERRORS as err:
         raise bad(f"corrupt or not a partial file ({type(err).__name__}: {err})") from err
     if not isinstance(header, dict):
         raise bad("corrupt header")

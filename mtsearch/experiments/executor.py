@@ -77,10 +77,14 @@ def population_of(spec: RunSpec) -> tuple:
     return (spec.algo, get_algorithm(spec.algo).population_key(spec))
 
 
+def task_episodes(task: Sequence[RunSpec]) -> int:
+    return int(task[0].algo_config.get("episodes", 1))
+
+
 def task_cost(task: Sequence[RunSpec]) -> float:
     """Rough cost for scheduling, largest first: runs x episodes x steps x agents."""
     s = task[0]
-    return len(task) * s.algo_config.get("episodes", 1) * s.env.max_steps * s.env.n_agents
+    return len(task) * task_episodes(task) * s.env.max_steps * s.env.n_agents
 
 
 def plan_tasks(
@@ -95,10 +99,10 @@ def plan_tasks(
     check_int("executor", "workers", workers, 1, 4096)
     by_key = {s.key: s for s in specs}
     resumed = []
-    for members, episode in partial_tasks(checkpoint_dir) if checkpoint_dir else []:
-        if members and all(m in by_key for m in members):
-            task = [by_key.pop(m) for m in members]
-            left = max(0.0, 1.0 - episode / max(1, int(task[0].algo_config.get("episodes", 1))))
+    for saved in partial_tasks(checkpoint_dir) if checkpoint_dir else []:
+        if saved.members and all(m in by_key for m in saved.members):
+            task = [by_key.pop(m) for m in saved.members]
+            left = max(0.0, 1.0 - saved.episode / max(1, task_episodes(task)))
             resumed.append((left * task_cost(task), task))
     rest = list(by_key.values())
     groups: dict[tuple, list[RunSpec]] = {}

@@ -214,7 +214,10 @@ def build_report(
             c = verdict_counts(sections[sec]["checks"])
             n_out = len(sections[sec].get("not_run", []))
             n_cells = n_out + len(sections[sec]["cells"])
+            n_training = len(sections[sec].get("training", {}))
             status = f"partly run: {n_out} of {n_cells} cells not trained yet" if n_out else "run"
+            if n_training:
+                status += f" ({n_training} of them in training)"
             lines.append(_count_row(sec, c, status))
         else:
             lines.append(f"| {sec} | – | – | – | not run under this profile: cannot be judged |")
@@ -240,8 +243,8 @@ def build_report(
             if c["id"] in deviations:
                 c["detail"] = f"{c['detail']} — recorded deviation: {deviations[c['id']]['reason']}"
             checks.append(c)
-        not_run = data.get("not_run", [])
-        lines.append(section_markdown(sec, data["cells"], checks, paper, not_run))
+        not_run, training = data.get("not_run", []), data.get("training", {})
+        lines.append(section_markdown(sec, data["cells"], checks, paper, not_run, training))
         if sec == "5.4":
             lines += [
                 "**How the heuristic references compare with every learner** "

@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from mtsearch.algos.partial import partial_tasks
 from mtsearch.experiments import bands
-from mtsearch.experiments.executor import run_specs
+from mtsearch.experiments.executor import partial_dir, run_specs, task_episodes
 from mtsearch.experiments.grids import Cell, get_profile, of_algos, section_cells
 from mtsearch.experiments.references import reference_check
 from mtsearch.metrics import summarize_runs
@@ -62,6 +63,7 @@ class SectionResult:
     figures: dict[str, Path] = field(default_factory=dict)
     train_s: float = 0.0
     not_run: list[str] = field(default_factory=list)  # ids of cells with runs not yet stored
+    training: dict[str, list[dict[str, Any]]] = field(default_factory=dict)  # training_progress
 
     def cell(self, selector: dict[str, Any]) -> CellResult:
         hits = [c for c in self.cells if selector_matches(selector, c.cell.where)]
@@ -82,7 +84,9 @@ class SectionResult:
 
         checks = [check_record(c) for c in self.checks]
         cells = cell_records(self.cells)
-        return section_markdown(self.section, cells, checks, self.paper, self.not_run)
+        return section_markdown(
+            self.section, cells, checks, self.paper, self.not_run, self.training
+        )
 
 
 def _num(v: Any) -> float:
@@ -105,6 +109,28 @@ def cell_records(cells: Sequence[CellResult]) -> list[dict[str, Any]]:
         }
         for c in cells
     ]
+
+
+def training_progress(store: RunStore, cells: Sequence[Cell]) -> dict[str, list[dict[str, Any]]]:
+    """Cell id -> the saved progress of each partial task holding some of its runs, so a
+    report of a half-trained section says how far its cells are and how long they take."""
+    saved = partial_tasks(partial_dir(store))
+    out = {}
+    for c in cells:
+        keys = {s.key for s in c.specs}
+        tasks = [
+            {
+                "runs": len(keys & set(t.members)),
+                "episode": t.episode,
+                "episodes": task_episodes(c.specs),
+                "wall_s": t.wall_s,
+            }
+            for t in saved
+            if keys & set(t.members)
+        ]
+        if tasks:
+            out[c.id] = tasks
+    return out
 
 
 def trajectory_check(claim: Claim, cells: Sequence[CellResult]) -> bands.Check:
@@ -197,8 +223,17 @@ def run_section(
         runs = [store.load(s) for s in c.specs]
         results.append(CellResult(c, runs, summarize_cell(runs)))
     checks = section_checks(section, results, paper)
+    training = training_progress(store, [c for c in cells if c.id in not_run])
     res = SectionResult(
-        section, profile, results_dir, results, paper, checks, train_s=train_s, not_run=not_run
+        section,
+        profile,
+        results_dir,
+        results,
+        paper,
+        checks,
+        train_s=train_s,
+        not_run=not_run,
+        training=training,
     )
     res.out_dir.mkdir(parents=True, exist_ok=True)
     if figures:
@@ -218,6 +253,7 @@ def write_metrics(res: SectionResult) -> Path:
         "code_version": code_version(),
         "cells": cell_records(res.cells),
         "not_run": list(res.not_run),
+        "training": res.training,
         "checks": [check_record(c) for c in res.checks],
         "figures": {k: str(p.relative_to(res.out_dir)) for k, p in res.figures.items()},
     }

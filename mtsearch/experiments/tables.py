@@ -129,20 +129,37 @@ def verdict_counts(checks: Sequence[Record]) -> dict[str, int]:
     return out
 
 
+def progress_text(tasks: Sequence[Record]) -> str:
+    """How far a cell's saved training tasks are, and their time left at the measured rate."""
+    if not tasks:
+        return "no saved progress"
+    parts = []
+    for t in tasks:
+        episode, episodes, wall_s = int(t["episode"]), int(t["episodes"]), float(t["wall_s"])
+        text = f"{t['runs']} runs at episode {episode:,} of {episodes:,}, {wall_s / 3600:.1f} h"
+        if episode > 0:
+            left = wall_s / episode * max(0, episodes - episode)
+            text += f" so far, about {left / 3600:.1f} h more at that rate"
+        parts.append(text)
+    return "training: " + "; ".join(parts)
+
+
 def section_markdown(
     section: str,
     cells: Sequence[Record],
     checks: Sequence[Record],
     paper: Paper,
     not_run: Sequence[str] = (),
+    training: Mapping[str, Sequence[Record]] | None = None,
 ) -> str:
     """Every table of the section, the cells without a table, references, and the claims."""
     parts = []
     if not_run:
         parts.append(
             "**Not trained yet** (runs not stored, so their rows and claims cannot be judged; "
-            f"`make reproduce SECTION={section}` trains them): "
-            + "; ".join(f"`{c}`" for c in not_run)
+            f"`make reproduce SECTION={section}` trains them, resuming saved progress; a task "
+            "trains on one core): "
+            + "; ".join(f"`{c}` ({progress_text((training or {}).get(c, ()))})" for c in not_run)
         )
     tables = paper.tables_of(section)
     for t in tables:

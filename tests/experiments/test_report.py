@@ -9,6 +9,7 @@ import pytest
 from exp_fakes import fake_result
 from PIL import Image
 
+from mtsearch.algos.partial import partial_path, save_partial
 from mtsearch.experiments.grids import QUICK, section_cells
 from mtsearch.experiments.report import build_report, write_report
 from mtsearch.experiments.section import run_section
@@ -167,8 +168,24 @@ def test_partly_trained_section_is_marked_in_the_summary(tmp_path):
         if cell.where["algo"] in ("random", "sweep"):
             for spec in cell.specs:
                 store.save(fake_result(spec))
+    # one cell's runs half-trained: its partial file's header says how far and how long
+    qmix = next(c for c in cells if c.where["algo"] == "qmix")
+    members = [s.key for s in qmix.specs]
+    episodes = int(qmix.specs[0].algo_config["episodes"])
+    done, wall_s = episodes // 4, 5400.0
+    meta = {"episode": done, "wall_s": wall_s}
+    save_partial(partial_path(tmp_path / "runs" / "partial", members), "t", 1, members, meta, {})
     res = run_section("5.4", "quick", results_dir=tmp_path, seeds=2, algos=["random", "sweep"])
     assert len(res.cells) == 2 and len(res.not_run) == len(cells) - 2
+    assert list(res.training) == [qmix.id]
     text = build_report(tmp_path, "quick")
-    assert f"| 5.4 | 0 | 0 | {len(res.checks)} | partly run: 6 of 8 cells not trained yet |" in text
+    summary = f"| 5.4 | 0 | 0 | {len(res.checks)} | partly run: 6 of 8 cells not trained yet"
+    assert f"{summary} (1 of them in training) |" in text
     assert "**Not trained yet**" in text and "`make reproduce SECTION=5.4` trains them" in text
+    left_h = wall_s / done * (episodes - done) / 3600
+    assert (
+        f"`{qmix.id}` (training: 2 runs at episode {done:,} of {episodes:,}, 1.5 h so far, "
+        f"about {left_h:.1f} h more at that rate)"
+    ) in text
+    vdn = next(c for c in cells if c.where["algo"] == "vdn")
+    assert f"`{vdn.id}` (no saved progress)" in text
