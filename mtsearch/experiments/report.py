@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mtsearch.experiments import references
+from mtsearch.experiments import conciseness, references
 from mtsearch.experiments.bands import (
     CANNOT_JUDGE,
     DEVIATION_FIELDS,
@@ -253,6 +253,13 @@ def build_report(
                 references.comparison_markdown(data["cells"]),
                 "",
                 _heuristics(data["cells"]),
+                "",
+                f"**How concise each trajectory is** (claim {conciseness.CLAIM_ID}, our measure: "
+                f"{conciseness.METRIC} = share of agent steps whose detection disk senses no "
+                "ground unsensed before, in each run's recorded best final-protocol episode; "
+                "lower is more concise)",
+                "",
+                conciseness.concise_markdown(data["cells"]),
                 "",
             ]
         figs = data.get("figures", {})

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from mtsearch.algos.partial import partial_tasks
-from mtsearch.experiments import bands
+from mtsearch.experiments import bands, conciseness
 from mtsearch.experiments.executor import partial_dir, run_specs, task_episodes
 from mtsearch.experiments.grids import Cell, get_profile, of_algos, section_cells
 from mtsearch.experiments.references import reference_check
@@ -94,7 +94,9 @@ def _num(v: Any) -> float:
 
 
 def summarize_cell(runs: Sequence[RunResult]) -> dict[str, dict[str, Any]]:
-    return {p: summarize_runs(list(runs), p) for p in PROTOCOL_NAMES}
+    """Every protocol's statistics, and the recorded trajectories' (conciseness.GROUP)."""
+    stats = {p: summarize_runs(list(runs), p) for p in PROTOCOL_NAMES}
+    return {**stats, conciseness.GROUP: conciseness.trajectory_stats(runs)}
 
 
 def cell_records(cells: Sequence[CellResult]) -> list[dict[str, Any]]:
@@ -182,6 +184,11 @@ def section_checks(section: str, cells: Sequence[CellResult], paper: Paper) -> l
     for claim in paper.claims_of(section):
         if claim.kind == "trajectory":
             out.append(trajectory_check(claim, cells))
+        elif claim.id == conciseness.CLAIM_ID:
+            records = {section: cell_records(cells)}
+            out.append(
+                conciseness.concise_check(claim, bands.make_lookup(records, conciseness.GROUP))
+            )
         else:
             out.append(bands.check_claim(claim, lookup))
     if section == "5.4":

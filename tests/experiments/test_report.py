@@ -10,6 +10,7 @@ from exp_fakes import fake_result
 from PIL import Image
 
 from mtsearch.algos.partial import partial_path, save_partial
+from mtsearch.experiments import conciseness
 from mtsearch.experiments.grids import QUICK, section_cells
 from mtsearch.experiments.report import build_report, write_report
 from mtsearch.experiments.section import run_section
@@ -189,3 +190,12 @@ def test_partly_trained_section_is_marked_in_the_summary(tmp_path):
     ) in text
     vdn = next(c for c in cells if c.where["algo"] == "vdn")
     assert f"`{vdn.id}` (no saved progress)" in text
+    # Fig. 16's measure is a statistics group of every cell, shown per algorithm in §5.4
+    data = json.loads((tmp_path / "5.4" / "metrics.json").read_text())
+    for cell in data["cells"]:
+        share = cell[conciseness.GROUP][conciseness.METRIC]
+        assert len(share["per_seed"]) == 2 and 0.0 <= share["mean"] <= 1.0
+    (check,) = [c for c in data["checks"] if c["id"] == conciseness.CLAIM_ID]
+    assert check["verdict"] == "cannot be judged" and "no runs for" in check["detail"]
+    assert "**How concise each trajectory is**" in text
+    assert "| random | " in text and "| sweep | " in text
