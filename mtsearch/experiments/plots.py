@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
+from mtsearch.experiments import conciseness  # noqa: E402
 from mtsearch.experiments.grids import HEURISTICS  # noqa: E402
 
 if TYPE_CHECKING:
@@ -195,14 +196,16 @@ def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path
         env = best.spec.env
         traj = best.trajectory
         _draw_state(axes[0][j], traj, len(np.asarray(traj["positions"])) - 1, env.width, env.height)
-        axes[0][j].set_title(f"{c.cell.where['algo']} (seed {best.spec.seed})", fontsize=9)
+        share = conciseness.invalid_share(traj, env)
+        title = f"{c.cell.where['algo']} (seed {best.spec.seed}, invalid {share:.2f})"
+        axes[0][j].set_title(title, fontsize=9)
         curve = np.asarray(best.curves.get("targets_found", []), dtype=np.float64)
         if curve.size:
             axes[1][j].plot(np.arange(1, curve.size + 1), smooth(curve, _window(curve.size)), lw=1)
         axes[1][j].set_xlabel("episode", fontsize=8)
         axes[1][j].set_ylabel("targets found", fontsize=8)
         axes[1][j].tick_params(labelsize=7)
-    fig.suptitle("fig16: best run per algorithm")
+    fig.suptitle(f"fig16: best run per algorithm (invalid = {conciseness.METRIC})")
     fig.tight_layout()
     return _save(fig, path)
 
