@@ -173,7 +173,8 @@ def trajectory_check(claim: Claim, cells: Sequence[CellResult]) -> bands.Check:
 
 
 def section_checks(section: str, cells: Sequence[CellResult], paper: Paper) -> list[bands.Check]:
-    lookup = bands.make_lookup({section: cell_records(cells)}, "paper")
+    records = {section: cell_records(cells)}
+    lookup = bands.make_lookup(records, "paper")
     out = []
     for table in paper.tables_of(section):
         for row in table.rows:
@@ -185,7 +186,6 @@ def section_checks(section: str, cells: Sequence[CellResult], paper: Paper) -> l
         if claim.kind == "trajectory":
             out.append(trajectory_check(claim, cells))
         elif claim.id == conciseness.CLAIM_ID:
-            records = {section: cell_records(cells)}
             out.append(
                 conciseness.concise_check(claim, bands.make_lookup(records, conciseness.GROUP))
             )
