@@ -166,20 +166,23 @@ TICK_S = 60.0  # how often a training call records its time so far
 
 class _TrainClock:
     """Progress callback of one section's training call that also records, every TICK_S, the
-    section's training time so far (marked in_progress), so a killed call loses at most that."""
+    section's training time so far (marked in_progress), so a killed call loses at most that.
+    The rest of the entry is read again at each tick: a notebook-only call may have stored
+    newer run counts meanwhile."""
 
-    def __init__(self, path: Path, sec: str, base: dict[str, Any], t0: float, update) -> None:
-        self.path, self.sec, self.base, self.t0, self.update = path, sec, base, t0, update
-        self.last = t0
+    def __init__(self, path: Path, sec: str, base_train_s: float, t0: float, update) -> None:
+        self.path, self.sec, self.base_train_s = path, sec, base_train_s
+        self.t0, self.update, self.last = t0, update, t0
 
     def progress(self, episodes: int) -> None:
         self.update(episodes)
         now = time.perf_counter()
         if now - self.last >= TICK_S:
             self.last = now
-            train_s = self.base.get("train_s", 0.0) + now - self.t0
-            entry = {**self.base, "train_s": train_s, "in_progress": True}
-            entry["total_s"] = train_s + self.base.get("notebook_s", 0.0)
+            current = read_timings(self.path).get(self.sec, {})
+            train_s = self.base_train_s + now - self.t0
+            entry = {**current, "train_s": train_s, "in_progress": True}
+            entry["total_s"] = train_s + current.get("notebook_s", 0.0)
             _record_timings(self.path, self.sec, entry)
 
 
@@ -244,7 +247,7 @@ def main(args: argparse.Namespace) -> int:
             # recorded; written while it trains too, so a killed call keeps its time.
             base = read_timings(timings_path).get(sec, {})
             t0 = time.perf_counter()
-            clock = _TrainClock(timings_path, sec, base, t0, bar.update)
+            clock = _TrainClock(timings_path, sec, base.get("train_s", 0.0), t0, bar.update)
             if sec == SENSITIVITY:
 
                 def grow(stage_b):

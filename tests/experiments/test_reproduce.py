@@ -117,13 +117,16 @@ def test_a_training_call_records_its_time_while_it_runs(tmp_path, monkeypatch):
     seen = []
     base = reproduce.read_timings(path)["5.3"]
     clock = reproduce._TrainClock(
-        path, "5.3", base, reproduce.time.perf_counter() - 5.0, seen.append
+        path, "5.3", base["train_s"], reproduce.time.perf_counter() - 5.0, seen.append
     )
+    # A notebook-only call stores newer counts while this one trains: the tick keeps them.
+    path.write_text(json.dumps({"5.3": {**base, "runs_stored": 7}, "5.4": {"x": 1}}))
     clock.progress(3)
     got = reproduce.read_timings(path)
     assert seen == [3] and got["5.4"] == {"x": 1}  # other sections kept
     entry = got["5.3"]
     assert entry["in_progress"] is True and 15.0 <= entry["train_s"] < 60.0
+    assert entry["runs_stored"] == 7
     assert entry["total_s"] == pytest.approx(entry["train_s"] + 2.0)
     monkeypatch.setattr(reproduce, "TICK_S", 3600.0)
     clock.progress(1)  # within the tick: nothing written
