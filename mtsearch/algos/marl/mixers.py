@@ -157,24 +157,25 @@ class QTranBase:
         _init_mlp(p, "V", gens, (self.state_dim, e, e, 1), device)
         return p
 
-    def joint(self, p, state, hidden, actions) -> tuple[torch.Tensor, torch.Tensor]:
-        """state [K,Bt,T,S], hidden [K,Bt,T,N,H], actions [K,Bt,T,N] → Q_jt, V, each [K,Bt,T]."""
+    def joint(self, p, state, hidden, actions) -> torch.Tensor:
+        """state [K,Bt,T,S], hidden [K,Bt,T,N,H], actions [K,Bt,T,N] → Q_jt [K,Bt,T]."""
         onehot = F.one_hot(actions, self.n_actions).to(hidden.dtype)
         enc = _mlp(p, "ae", torch.cat([hidden, onehot], dim=-1), 2).sum(dim=-2)
-        q = _mlp(p, "Q", torch.cat([state, enc], dim=-1), 3).squeeze(-1)
-        v = _mlp(p, "V", state, 3).squeeze(-1)
-        return q, v
+        return _mlp(p, "Q", torch.cat([state, enc], dim=-1), 3).squeeze(-1)
 
     def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma) -> torch.Tensor:
         s, s_next = batch.state[:, :, :-1], batch.state[:, :, 1:]
         h = out.hidden[:, :, :-1]
-        joint_q, v = self.joint(p, s, h, batch.actions)
-        target_q, _ = self.joint(p_target, s_next, out.hidden_target[:, :, 1:], out.next_actions)
-        y = td_target(batch, target_q, gamma).detach()
-        td = masked_mean((joint_q - y) ** 2, batch.mask)
+        joint_q = self.joint(p, s, h, batch.actions)
+        v = _mlp(p, "V", s, 3).squeeze(-1)
         max_q, greedy = out.q[:, :, :-1].max(dim=-1)
-        greedy_joint_q, _ = self.joint(p, s, h, greedy)
-        opt = max_q.sum(-1) - greedy_joint_q.detach() + v  # L_opt: Σ max Q_i + V = Q_jt(ū)
+        # Both joint values are targets only: without a graph they cost no activation memory.
+        with torch.no_grad():
+            target_q = self.joint(p_target, s_next, out.hidden_target[:, :, 1:], out.next_actions)
+            greedy_joint_q = self.joint(p, s, h, greedy)
+        y = td_target(batch, target_q, gamma)
+        td = masked_mean((joint_q - y) ** 2, batch.mask)
+        opt = max_q.sum(-1) - greedy_joint_q + v  # L_opt: Σ max Q_i + V = Q_jt(ū)
         nopt = (out.chosen.sum(-1) - joint_q.detach() + v).clamp(max=0.0)  # L_nopt: ≥ Q_jt(u)
         return (
             td
