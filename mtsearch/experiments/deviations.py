@@ -5,7 +5,8 @@ record for every check of the section that is "not reproduced" and not recorded 
 value, ours and the CI come from the committed metrics, never typed by hand. Records of checks
 still not reproduced get their numbers refreshed (more runs may have arrived since); records
 whose check reproduces again are listed, not deleted: the strict xfail of the band test flags
-them.
+them. With --revise, the reason and evidence of the section's records still not reproduced
+(or of the --claim ones only) are rewritten instead, e.g. once a run they named has arrived.
 """
 
 from __future__ import annotations
@@ -60,6 +61,34 @@ def new_records(
     ]
 
 
+def revise_records(
+    checks: Sequence[Check],
+    recorded: dict,
+    sections: Sequence[str],
+    claims: Sequence[str],
+    reason: str,
+    evidence: str,
+) -> int:
+    """Set reason and evidence of the recorded, still failing checks of `sections` (only the
+    ids in `claims`, if any); returns how many changed."""
+    if not reason.strip() or not evidence.strip():
+        raise ValueError("deviations: --reason and --evidence must both be non-empty")
+    unknown = sorted(set(claims) - set(recorded))
+    if unknown:
+        raise ValueError(f"deviations: --claim {unknown[0]} has no record to revise")
+    changed = 0
+    for c in checks:
+        rec = recorded.get(c.id)
+        if rec is None or c.section not in sections or c.verdict != NOT_REPRODUCED:
+            continue
+        if claims and c.id not in claims:
+            continue
+        if (rec["reason"], rec["evidence"]) != (reason, evidence):
+            rec.update(reason=reason, evidence=evidence)
+            changed += 1
+    return changed
+
+
 def refresh_numbers(checks: Sequence[Check], recorded: dict) -> int:
     """Set paper, ours and ci of each record whose check is still not reproduced to the
     check's current numbers (reason and evidence stay); returns how many changed."""
@@ -81,19 +110,34 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reason", required=True)
     parser.add_argument("--evidence", required=True)
     parser.add_argument("--results-dir", type=Path, default=REPO_ROOT / "results")
+    parser.add_argument(
+        "--revise", action="store_true", help="rewrite recorded reasons instead of adding"
+    )
+    parser.add_argument("--claim", action="append", default=[], help="with --revise: only this")
     args = parser.parse_args(argv)
+    if args.claim and not args.revise:
+        parser.error("--claim needs --revise")
     path = args.results_dir / "deviations.json"
     recorded = load_deviations(path)
     checks = banded_checks(load_paper(), args.results_dir)
+    added, revised = [], 0
     try:
-        added = new_records(checks, recorded, args.section, args.reason, args.evidence)
+        if args.revise:
+            revised = revise_records(
+                checks, recorded, args.section, args.claim, args.reason, args.evidence
+            )
+        else:
+            added = new_records(checks, recorded, args.section, args.reason, args.evidence)
     except ValueError as err:
         parser.error(str(err))
     stale = [c.id for c in checks if c.id in recorded and c.verdict == REPRODUCED]
     refreshed = refresh_numbers(checks, recorded)
     records = [*recorded.values(), *added]
     path.write_text(json.dumps(records, indent=1) + "\n")
-    print(f"{path.name}: {len(added)} added, {refreshed} refreshed, {len(records)} recorded")
+    print(
+        f"{path.name}: {len(added)} added, {revised} revised, {refreshed} refreshed, "
+        f"{len(records)} recorded"
+    )
     for cid in stale:
         print(f"reproduces again, remove its record: {cid}")
     return 0
