@@ -24,15 +24,14 @@ from mtsearch.paper import BANDED, Paper, load_paper
 BEGIN = "<!-- results:begin -->"
 END = "<!-- results:end -->"
 PROFILE = "paper"
-# The headline row of each table: its best row (Tables 2-3), the 5-agent 15-target row of
-# Table 4 (its 3-agent one is Table 3's), the first two algorithms of Table 5.
+# The headline row of Tables 2-4: the best row (Tables 2-3), the 5-agent 15-target row of
+# Table 4 (its 3-agent one is Table 3's); then every row of Table 5, the algorithm comparison.
 HEADLINES = (
     ("table2", {"omega2": 0.9}),
     ("table3", {"omega2": 0.95}),
     ("table4", {"n_agents": 5, "n_targets": 15}),
-    ("table5", {"algo": "reinforce-ap"}),
-    ("table5", {"algo": "qmix"}),
 )
+FULL_TABLES = ("table5",)
 DIGITS = {"succ": 1, "avg_tgt": 2, "rate_tgt": 1}
 
 
@@ -51,7 +50,8 @@ def _verdict(checks: Mapping[str, Mapping[str, Any]], ids: Sequence[tuple[str, s
 
 
 def results_table(results_dir: str | Path, report_link: str, paper: Paper | None = None) -> str:
-    """Markdown for the README: Tables 2-5 headline rows, paper vs ours (± 95 % CI), verdict."""
+    """Markdown for the README: Tables 2-4 headline rows and Table 5, paper vs ours (± 95 %
+    CI), verdict."""
     paper = paper or load_paper()
     sections = load_sections(Path(results_dir), PROFILE)
     link = f"Full report, every table, figure and claim: [{report_link}]({report_link})."
@@ -67,9 +67,10 @@ def results_table(results_dir: str | Path, report_link: str, paper: Paper | None
         header += [f"{m} paper", f"{m} ours [95 % CI]"]
     header.append("verdict (SPEC §6)")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for tid, sel in HEADLINES:
+    rows = [(tid, paper.tables[tid].row(sel)) for tid, sel in HEADLINES]
+    rows += [(tid, row) for tid in FULL_TABLES for row in paper.tables[tid].rows]
+    for tid, row in rows:
         table = paper.tables[tid]
-        row = table.row(sel)
         cols = [f"Table {tid.removeprefix('table')}: {row.label}"]
         ids = []
         for m in BANDED:

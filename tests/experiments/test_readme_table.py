@@ -58,7 +58,16 @@ def test_table_rows_paper_vs_ours(tmp_path):
     _write_5_2_1(tmp_path)
     block = readme.results_table(tmp_path, "results/REPORT.md")
     rows = {ln.split(" | ")[0]: ln for ln in block.splitlines() if ln.startswith("| Table")}
-    assert len(rows) == 5
+    assert len(rows) == 9  # 3 headline rows of Tables 2-4 and every row of Table 5
+    assert [r.split(": ")[1] for r in rows if r.startswith("| Table 5")] == [
+        "Improved Reinforce",
+        "QMIX",
+        "IQL",
+        "VDN",
+        "QTRAN",
+        "MAVEN",
+    ]
+    assert rows["| Table 5: MAVEN"].endswith("❔ cannot be judged (§5.4 not run yet) |")
     assert rows["| Table 2: omega2=0.9"] == (
         "| Table 2: omega2=0.9 | 32.94 | 30.0 [25.0, 35.0] | 13.01 | 12.50 [12.00, 13.00]"
         " | — | — | ✅ reproduced |"
