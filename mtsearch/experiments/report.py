@@ -16,7 +16,7 @@ from mtsearch.experiments.bands import (
     REPRODUCED,
     load_deviations,
 )
-from mtsearch.experiments.grids import SECTIONS, get_profile
+from mtsearch.experiments.grids import MODEL_NOTEBOOKS, SECTIONS, get_profile
 from mtsearch.experiments.sensitivity import (
     load_sensitivity,
     sensitivity_markdown,
@@ -31,6 +31,10 @@ TITLES = {
     "5.2.3": "§5.2.3 number of targets (Table 4, Fig 12)",
     "5.3": "§5.3 trajectories (Figs 13–14)",
     "5.4": "§5.4 other algorithms (Table 5, Figs 15–16)",
+}
+MODEL_TITLES = {
+    "3": "§3 the search model (Eq. 1–10)",
+    "4": "§4 the improved REINFORCE (Algorithms 1–2, Eq. 11–21)",
 }
 RANK_METRICS = ("succ", "rate_tgt", "avg_tgt")
 # The claims issue 6 lists, each by the checks (paper.json claim ids) that decide it.
@@ -162,6 +166,24 @@ def issue_claims_markdown(checks: Sequence[Mapping[str, Any]], sections: Mapping
     return "\n".join(head + rows)
 
 
+def model_markdown(results_dir: Path) -> list[str]:
+    """Links to the executed §3 and §4 notebooks and their figures, where they exist."""
+    lines = ["## §3–4 the model and the algorithm (notebooks, no paper results to judge)", ""]
+    for sec, name in MODEL_NOTEBOOKS.items():
+        stem = Path(name).stem
+        if not (results_dir / "notebooks" / name).exists():
+            lines.append(
+                f"- {MODEL_TITLES[sec]}: not executed yet (`make reproduce SECTION={sec}`)"
+            )
+            continue
+        figs = sorted((results_dir / stem / "figures").glob("*.png"))
+        shown = ", ".join(f"[{f.stem}]({stem}/figures/{f.name})" for f in figs) or "none"
+        lines.append(
+            f"- {MODEL_TITLES[sec]}: [notebooks/{name}](notebooks/{name}); figures {shown}"
+        )
+    return [*lines, ""]
+
+
 def _count_row(name: str, c: Mapping[str, int], status: str) -> str:
     n = (c[REPRODUCED], c[NOT_REPRODUCED], c[CANNOT_JUDGE])
     return f"| {name} | {n[0]} | {n[1]} | {n[2]} | {status} |"
@@ -226,6 +248,7 @@ def build_report(
     sens = load_sensitivity(results_dir, profile)
     lines += ["## The claims of issue 6", "", issue_claims_markdown(all_checks, sections), ""]
     lines += [sensitivity_summary(sens), ""]
+    lines += model_markdown(results_dir)
     for sec in SECTIONS:
         lines += [f"## {TITLES[sec]}", ""]
         if sec not in sections:

@@ -16,6 +16,8 @@ from typing import Any
 from mtsearch.experiments import sensitivity
 from mtsearch.experiments.executor import check_scheduler, run_specs, scheduler_address
 from mtsearch.experiments.grids import (
+    MODEL_NOTEBOOKS,
+    MODEL_SECTIONS,
     NOTEBOOKS,
     PROFILES,
     RUNNABLE,
@@ -89,7 +91,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--section",
         choices=(*RUNNABLE, "all"),
         default="all",
-        help="one paper section, sensitivity (Table 3 under other SPEC readings), or all",
+        help="one paper section (3 and 4: their notebooks only), sensitivity (Table 3 under "
+        "other SPEC readings), or all",
     )
     parser.add_argument(
         "--workers", type=_positive_int, default=os.cpu_count() or 1, help="local processes"
@@ -126,7 +129,7 @@ def execute_notebook(section: str, results_dir: Path, parameters: dict[str, Any]
     """Run the section's notebook with papermill into <results_dir>/notebooks/."""
     import papermill
 
-    name = NOTEBOOKS[section]
+    name = {**MODEL_NOTEBOOKS, **NOTEBOOKS}[section]
     out = results_dir / "notebooks" / name
     out.parent.mkdir(parents=True, exist_ok=True)
     papermill.execute_notebook(
@@ -242,6 +245,15 @@ def main(args: argparse.Namespace) -> int:
     machine = f"{platform.machine()} {os.cpu_count()} cpus, {platform.platform()}"
     try:
         for sec in sections:
+            if sec in MODEL_SECTIONS:
+                bar.set_postfix_str(f"§{sec} notebook")
+                t1 = time.perf_counter()
+                nb_params = {"results_dir": repo_relative(results_dir, NOTEBOOK_DIR)}
+                execute_notebook(sec, results_dir, nb_params)
+                notebook_s = time.perf_counter() - t1
+                entry = {"notebook_s": notebook_s, "total_s": notebook_s, "machine": machine}
+                timings = _record_timings(timings_path, sec, entry)
+                continue
             bar.set_postfix_str(f"§{sec} training")
             # This call's time adds to what earlier calls (resumed, or one algorithm at a time)
             # recorded; written while it trains too, so a killed call keeps its time.

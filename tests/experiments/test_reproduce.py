@@ -131,3 +131,18 @@ def test_a_training_call_records_its_time_while_it_runs(tmp_path, monkeypatch):
     monkeypatch.setattr(reproduce, "TICK_S", 3600.0)
     clock.progress(1)  # within the tick: nothing written
     assert reproduce.read_timings(path)["5.3"] == entry
+
+
+@pytest.mark.slow
+def test_reproduce_section_3_runs_its_notebook_only(tmp_path):
+    res = _reproduce(tmp_path, "--section", "3")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "0 runs to train" in res.stdout and not (tmp_path / "runs").exists()
+    assert (tmp_path / "notebooks" / "03_model.ipynb").exists()
+    assert (tmp_path / "03_model" / "figures" / "odor_avoidance.png").stat().st_size > 5000
+    t = json.loads((tmp_path / "timings.json").read_text())["3"]
+    assert t["notebook_s"] > 0 and t["total_s"] == t["notebook_s"] and "runs" not in t
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "[notebooks/03_model.ipynb](notebooks/03_model.ipynb)" in report
+    assert "[odor_avoidance](03_model/figures/odor_avoidance.png)" in report
+    assert "not executed yet (`make reproduce SECTION=4`)" in report
