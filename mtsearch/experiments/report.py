@@ -16,7 +16,7 @@ from mtsearch.experiments.bands import (
     REPRODUCED,
     load_deviations,
 )
-from mtsearch.experiments.grids import MODEL_NOTEBOOKS, SECTIONS, get_profile
+from mtsearch.experiments.grids import MODEL_NOTEBOOKS, RUNNABLE, SECTIONS, get_profile
 from mtsearch.experiments.sensitivity import (
     load_sensitivity,
     sensitivity_markdown,
@@ -329,11 +329,15 @@ def _timings_table(timings: Mapping[str, Any]) -> list[str]:
         "| section | runs stored | training (h) | notebook (s) | run compute (h) | workers |",
         "|---|---|---|---|---|---|",
     ]
-    for sec, t in timings.items():
+    order = [s for s in RUNNABLE if s in timings] + [s for s in timings if s not in RUNNABLE]
+    for sec in order:
+        t = timings[sec]
         stored = f"{t['runs_stored']} of {t['runs']}" if "runs_stored" in t else t.get("runs", "—")
-        train = f"{t.get('train_s', 0.0) / 3600:.2f}" + (
-            " (incl. an unfinished call)" if t.get("in_progress") else ""
-        )
+        train = "—"  # a notebook-only section (§3, §4) trains nothing
+        if "train_s" in t:
+            train = f"{t['train_s'] / 3600:.2f}" + (
+                " (incl. an unfinished call)" if t.get("in_progress") else ""
+            )
         compute = f"{t['run_wall_s'] / 3600:.2f}" if "run_wall_s" in t else "—"
         lines.append(
             f"| {sec} | {stored} | {train} | {t.get('notebook_s', 0.0):.1f} | {compute} "

@@ -26,6 +26,7 @@ TIMINGS = {
         "workers": 2,
     },
     "5.4": {"train_s": 1800.0, "runs": 3, "in_progress": True},
+    "3": {"notebook_s": 4.0, "total_s": 4.0},  # notebook only, written last: listed first
 }
 
 
@@ -128,6 +129,10 @@ def test_report_covers_every_section(fake_results, tmp_path):
     assert "![fig8](5.2.1/figures/fig8.png)" in text
     assert "| 5.2.1 | 50 of 50 | 2.00 | 12.5 | 4.00 | 2 |" in text
     assert "| 5.4 | 3 | 0.50 (incl. an unfinished call) | 0.0 | — | — |" in text
+    rows = [ln.split(" | ")[0] for ln in text.split("## Wall time")[1].splitlines()]
+    assert [r for r in rows if r in ("| 3", "| 5.2.1", "| 5.4")] == ["| 3", "| 5.2.1", "| 5.4"]
+    assert "| 3 | — | — | 4.0 | — | — |" in text
+    assert "not executed yet (`make reproduce SECTION=3`)" in text
     counts = [
         c["verdict"]
         for s in ("5.2.1", "5.2.2", "5.3")
