@@ -29,6 +29,7 @@ from mtsearch.algos.partial import (
     partial_tasks,
 )
 from mtsearch.algos.registry import get_algorithm
+from mtsearch.alloc import reuse_freed_memory
 from mtsearch.runs import RunResult, RunSpec, RunStore
 from mtsearch.validation import check_int, fail
 
@@ -118,8 +119,9 @@ def plan_tasks(
     return first + sorted(tasks, key=task_cost, reverse=True)
 
 
-def limit_threads() -> None:
-    """One compute thread in this process (numba, torch, BLAS)."""
+def prepare_worker() -> None:
+    """One compute thread in this process (numba, torch, BLAS), and freed memory reused."""
+    reuse_freed_memory()
     for name in THREAD_ENV:
         # numba refuses a changed NUMBA_NUM_THREADS once its pool runs (a Dask worker thread
         # in a process that used numba before); set_num_threads below still limits it.
@@ -141,7 +143,7 @@ def run_task(
 ) -> list[RunResult]:
     """Worker side: train one task and return its results (never touches the store)."""
     if threads:
-        limit_threads()
+        prepare_worker()
     progress = progress_queue.put if progress_queue is not None else None
     return list(trainer(list(specs), device=device, progress=progress))
 
@@ -237,7 +239,7 @@ def _run_pool(todo, store, workers, device, progress, trainer):
     with ctx.Manager() as manager:
         q = manager.Queue() if progress is not None else None
         pool = ProcessPoolExecutor(
-            max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=limit_threads
+            max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=prepare_worker
         )
         try:
             futures: dict[Future, list[RunSpec]] = {
