@@ -4,13 +4,16 @@ Measures QMIX train steps/s on the paper's shape (batch 32 episodes × 400 steps
 15 targets) for one run and for 5 seeds batched, against a naive PyMARL-style learner (one
 nn.Module per run, one agent forward per time step, target network run separately) timed in
 the same process on the same batch, plus rollout episodes/s, and projects the wall time of
-Table 5 (5 algorithms × 5 seeds × 10 000 episodes, one train step per episode).
+Table 5 (5 algorithms × 5 seeds × 10 000 episodes, one train step per episode). First it
+times 5-seed QMIX and QTRAN train steps under glibc's allocation against the workers' heap
+reuse (mtsearch.alloc); everything after runs with heap reuse, as the workers do.
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import multiprocessing
 import os
 import platform
 import time
@@ -22,9 +25,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from mtsearch.algos.marl.buffer import EpisodeBuffer
-from mtsearch.algos.marl.config import QMixConfig
+from mtsearch.algos.marl.config import QMixConfig, QTranConfig
 from mtsearch.algos.marl.learner import QLearner
-from mtsearch.algos.marl.mixers import QMixer
+from mtsearch.algos.marl.mixers import QMixer, QTranBase
+from mtsearch.alloc import reuse_freed_memory
 from mtsearch.config import EnvConfig
 from mtsearch.env import BatchedSearchEnv, observation_dim, state_dim
 
@@ -166,6 +170,8 @@ def _measure(device: str, budget_s: float) -> dict:
         "machine": platform.machine(),
         "shape": {"batch_episodes": BATCH, "steps": T_MAX, "n_agents": n, "n_targets": m},
     }
+    # Measured first; the rest then runs with heap reuse on, as the training workers do.
+    out["heap_reuse"] = _heap_reuse(device, budget_s)
     fns = {}
     for k, block in ((1, 1), (SEEDS, 1), (SEEDS, SEEDS)):
         buf = _filled_buffer(k, n, m, device)
@@ -215,6 +221,87 @@ def _measure(device: str, budget_s: float) -> dict:
         "hours_naive_train_loop": ALGOS * (rollouts + train_naive) / 3600.0,
         "hours_rollouts_only": ALGOS * rollouts / 3600.0,
     }
+    out["rows"] = [
+        ["QMIX run-train-steps/s, 5 seeds batched", SEEDS / population_step_s, "1/s"],
+        ["naive PyMARL train steps/s", 1.0 / naive_s, "1/s"],
+        ["ratio batched/naive, 5 seeds", out["speedup_5_seeds_batched"], "x"],
+        ["rollout episodes/s, 5 seeds", out["rollout_episodes_per_s_5_seeds"], "1/s"],
+        ["Table 5 projection, batched", out["table5_projection"]["hours_batched"], "h"],
+    ]
+    for key, t in out["heap_reuse"].items():
+        if isinstance(t, dict):
+            algo = key.split("_")[0].upper()
+            out["rows"] += [
+                [f"{algo} 5-seed step, glibc allocation", t["glibc"], "s"],
+                [f"{algo} 5-seed step, heap reuse", t["heap_reuse"], "s"],
+                [f"ratio glibc/heap reuse, {algo}", t["speedup"], "x"],
+            ]
+    return out
+
+
+MIXERS = {"qmix": (QMixer, QMixConfig), "qtran": (QTranBase, QTranConfig)}
+
+
+def _step_server(conn, algo: str, on: bool, device: str) -> None:
+    """A process that times 5-seed train steps of `algo` on request, its allocator set first:
+    allocator state cannot be switched back within one process (the heap keeps its blocks)."""
+    if on:
+        reuse_freed_memory()
+    torch.set_num_threads(1)
+    n, m = EnvConfig().n_agents, EnvConfig().n_targets
+    mixer, cfg_cls = MIXERS[algo]
+    lr = QLearner(
+        mixer,
+        cfg_cls(buffer_size=BATCH),
+        n,
+        3,
+        observation_dim(n),
+        state_dim(n, m),
+        list(range(SEEDS)),
+        [0.95] * SEEDS,
+        device,
+    )
+    buf = _filled_buffer(SEEDS, n, m, device)
+    rngs = [np.random.default_rng(i) for i in range(SEEDS)]
+    while conn.recv():
+        t0 = time.perf_counter()
+        lr.train_step(buf.sample(rngs, BATCH), 1)
+        conn.send(time.perf_counter() - t0)
+
+
+def _heap_reuse(device, budget_s: float) -> dict:
+    """5-seed QMIX and QTRAN train steps under glibc's allocation and under the workers' heap
+    reuse (mtsearch.alloc), each in its own process, timed in alternating rounds."""
+    if not reuse_freed_memory():
+        return {"skipped": "no glibc mallopt here"}
+    ctx = multiprocessing.get_context("spawn")
+    out = {}
+    for algo in MIXERS:
+        servers = {}
+        for on in (False, True):
+            mine, theirs = ctx.Pipe()
+            proc = ctx.Process(target=_step_server, args=(theirs, algo, on, str(device)))
+            proc.start()
+            servers[on] = (mine, proc)
+
+        def timed(on, servers=servers):
+            servers[on][0].send(True)
+            return servers[on][0].recv()
+
+        try:
+            best = {on: min(timed(on) for _ in range(2)) for on in servers}  # warm-up too
+            start = time.perf_counter()
+            while time.perf_counter() - start < budget_s / len(MIXERS):
+                best = {on: min(best[on], timed(on)) for on in servers}
+        finally:
+            for conn, proc in servers.values():
+                conn.send(False)
+                proc.join()
+        out[f"{algo}_5_seeds_step_s"] = {
+            "glibc": best[False],
+            "heap_reuse": best[True],
+            "speedup": best[False] / best[True],
+        }
     return out
 
 
