@@ -42,11 +42,15 @@ def _plain(value):
     return json.loads(json.dumps(value, default=float))
 
 
+def _check_text(reason: str, evidence: str) -> None:
+    if not reason.strip() or not evidence.strip():
+        raise ValueError("deviations: --reason and --evidence must both be non-empty")
+
+
 def new_records(
     checks: Sequence[Check], recorded: dict, sections: Sequence[str], reason: str, evidence: str
 ) -> list[dict]:
-    if not reason.strip() or not evidence.strip():
-        raise ValueError("deviations: --reason and --evidence must both be non-empty")
+    _check_text(reason, evidence)
     return [
         {
             "claim": c.id,
@@ -71,8 +75,7 @@ def revise_records(
 ) -> int:
     """Set reason and evidence of the recorded, still failing checks of `sections` (only the
     ids in `claims`, if any); returns how many changed."""
-    if not reason.strip() or not evidence.strip():
-        raise ValueError("deviations: --reason and --evidence must both be non-empty")
+    _check_text(reason, evidence)
     unknown = sorted(set(claims) - set(recorded))
     if unknown:
         raise ValueError(f"deviations: --claim {unknown[0]} has no record to revise")
