@@ -12,10 +12,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 
-M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, M_MMAP_MAX = -1, -3, -4  # mallopt parameters (malloc.h)
-# glibc's settings once a process has freed blocks above 32 MB (its threshold grows to that
-# cap, and trimming to twice it): what the trainers would otherwise run under.
-GLIBC = {M_MMAP_MAX: 65536, M_MMAP_THRESHOLD: 32 << 20, M_TRIM_THRESHOLD: 64 << 20}
+M_TRIM_THRESHOLD, M_MMAP_MAX = -1, -4  # mallopt parameters (malloc.h)
 KEEP_HEAP = {M_MMAP_MAX: 0, M_TRIM_THRESHOLD: 1 << 30}  # 1 GB: above any train step's peak
 
 
@@ -26,10 +23,11 @@ def _mallopt():
         return None
 
 
-def reuse_freed_memory(on: bool = True) -> bool:
-    """Serve large blocks from a kept heap (on) or as glibc would (off); False where the C
-    library has no mallopt, and nothing changes there."""
+def reuse_freed_memory() -> bool:
+    """Serve large blocks from a kept heap for the rest of this process; False where the C
+    library has no mallopt, and nothing changes there. (A heap cannot be handed back to
+    glibc's settings: the blocks it kept are reused either way.)"""
     mallopt = _mallopt()
     if mallopt is None:
         return False
-    return all([bool(mallopt(k, v)) for k, v in (KEEP_HEAP if on else GLIBC).items()])
+    return all([bool(mallopt(k, v)) for k, v in KEEP_HEAP.items()])

@@ -39,14 +39,6 @@ def test_freed_large_block_is_kept_only_with_reuse_on():
     assert _resident_after_free("on") > 200  # kept on the heap for the next step
 
 
-@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="mallopt is glibc's")
-def test_reuse_can_be_switched_back_to_glibc_defaults():
-    try:
-        assert alloc.reuse_freed_memory(on=True) and alloc.reuse_freed_memory(on=False)
-    finally:
-        alloc.reuse_freed_memory(on=True)
-
-
 def test_without_mallopt_nothing_changes(monkeypatch):
     monkeypatch.setattr(alloc, "_mallopt", lambda: None)
     assert alloc.reuse_freed_memory() is False
