@@ -1,4 +1,8 @@
-"""Code version stamped into every stored run: the git commit and whether the tree was dirty."""
+"""Code version stamped into every stored run: the git commit and whether the code was dirty.
+
+Changes under results/ do not count: a long job writes there itself (timings.json, finished
+runs) while it trains, and they change no code.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +15,7 @@ from typing import Any
 UNKNOWN = "unknown"
 
 _REPO = Path(__file__).resolve().parent.parent
+_NOT_RESULTS = ":(top,exclude)results"  # git pathspec: the whole checkout but results/
 
 
 def code_version(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
@@ -29,7 +34,7 @@ def _cached(root: str) -> tuple[tuple[str, Any], ...]:
     commit = _git(root, "rev-parse", "HEAD")
     if commit is None:
         return (("commit", UNKNOWN), ("dirty", None))
-    status = _git(root, "status", "--porcelain", "--untracked-files=no")
+    status = _git(root, "status", "--porcelain", "--untracked-files=no", "--", _NOT_RESULTS)
     dirty = None if status is None else status != ""
     return (("commit", commit), ("dirty", dirty))
 
