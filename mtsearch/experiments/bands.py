@@ -240,10 +240,12 @@ def claim_holds_on_paper(claim: Claim, paper: Paper) -> bool | None:
 
 def _pair(a: Selector, b: Selector) -> str:
     """'A - B' naming only what differs, with the shared cell size as context."""
-    diff = [k for k in a if a.get(k) != b.get(k)]
+    # A key one side lacks (REINFORCE's omega2 beside a Q-learner) counts as differing.
+    diff = [k for k in {**a, **b} if a.get(k) != b.get(k)]
     same = [k for k in ("n_agents", "n_targets") if k in a and k not in diff]
     ctx = f" (at {_name({k: a[k] for k in same})})" if same else ""
-    return f"{_name({k: a[k] for k in diff})} - {_name({k: b[k] for k in diff})}{ctx}"
+    side_a, side_b = ({k: s[k] for k in diff if k in s} for s in (a, b))
+    return f"{_name(side_a)} - {_name(side_b)}{ctx}"
 
 
 def _name(sel: Selector) -> str:
