@@ -293,7 +293,30 @@ def main(args: argparse.Namespace) -> int:
                     progress=clock.progress,
                 )
             t1 = time.perf_counter()
+            # A call that trains nothing adds no training time.
+            train_s = base.get("train_s", 0.0) + (t1 - t0 if trained or not base else 0.0)
+            stored = [s for s in specs if store.has(s)]
+            # Recorded before the notebook runs, so a notebook that fails keeps this training.
+            notebook_s = base.get("notebook_s", 0.0)
+            entry = {
+                "train_s": train_s,
+                "notebook_s": notebook_s,
+                "total_s": train_s + notebook_s,
+                "runs": len(specs),
+                "runs_trained": base.get("runs_trained", 0) + len(trained),
+                "runs_stored": len(stored),
+                # Per-run training time from the run files: compute, whichever call
+                # trained it.
+                "run_wall_s": sum(store.wall_time_s(s) for s in stored),
+                "episodes": profile.episodes,
+                "max_steps": profile.max_steps,
+                "workers": args.workers,
+                "scheduler": address,
+                "machine": machine,
+            }
+            timings = _record_timings(timings_path, sec, entry)
             bar.set_postfix_str(f"§{sec} notebook")
+            t2 = time.perf_counter()
             execute_notebook(
                 sec,
                 results_dir,
@@ -305,30 +328,9 @@ def main(args: argparse.Namespace) -> int:
                     **({"algos": list(args.algos)} if args.algos and sec in SECTIONS else {}),
                 },
             )
-            t2 = time.perf_counter()
-            # A call that trains nothing adds no training time.
-            train_s = base.get("train_s", 0.0) + (t1 - t0 if trained or not base else 0.0)
-            stored = [s for s in specs if store.has(s)]
-            timings = _record_timings(
-                timings_path,
-                sec,
-                {
-                    "train_s": train_s,
-                    "notebook_s": t2 - t1,
-                    "total_s": train_s + t2 - t1,
-                    "runs": len(specs),
-                    "runs_trained": base.get("runs_trained", 0) + len(trained),
-                    "runs_stored": len(stored),
-                    # Per-run training time from the run files: compute, whichever call
-                    # trained it.
-                    "run_wall_s": sum(store.wall_time_s(s) for s in stored),
-                    "episodes": profile.episodes,
-                    "max_steps": profile.max_steps,
-                    "workers": args.workers,
-                    "scheduler": address,
-                    "machine": machine,
-                },
-            )
+            notebook_s = time.perf_counter() - t2
+            entry.update(notebook_s=notebook_s, total_s=train_s + notebook_s)
+            timings = _record_timings(timings_path, sec, entry)
     finally:
         bar.close()
     report = write_report(results_dir, profile.name, timings=timings)

@@ -58,6 +58,24 @@ def test_reproduce_one_section_then_resume(tmp_path):
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == stored
 
 
+def test_a_failing_notebook_keeps_the_training_timings(tmp_path, monkeypatch):
+    from mtsearch import cli
+    from mtsearch.experiments import reproduce
+
+    monkeypatch.setattr(reproduce, "run_specs", lambda specs, *a, **k: list(specs))
+
+    def fail(*_a, **_k):
+        raise RuntimeError("notebook cell failed")
+
+    monkeypatch.setattr(reproduce, "execute_notebook", fail)
+    argv = ["reproduce", "--profile", "quick", "--section", "5.3", "--seeds", "1"]
+    with pytest.raises(RuntimeError, match="notebook cell failed"):
+        cli.main([*argv, "--workers", "1", "--results-dir", str(tmp_path)])
+    t = json.loads((tmp_path / "timings.json").read_text())["5.3"]
+    assert (t["runs"], t["runs_trained"]) == (2, 2) and "in_progress" not in t
+    assert t["train_s"] > 0 and t["notebook_s"] == 0.0
+
+
 def test_bad_flags_are_argparse_errors(tmp_path):
     for flags, needle in [
         (["--section", "5.9"], "--section: invalid choice"),
