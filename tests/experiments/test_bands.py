@@ -111,12 +111,11 @@ def test_missing_cell_cannot_be_judged():
 
 def test_pair_with_a_key_only_one_side_has():
     claim = PAPER.claim("5.4-maven-last-avg-tgt")  # REINFORCE's selector alone has omega2
+    per_seed = {"reinforce-ap": [8.0, 8.0], "maven": [9.0, 9.0]}  # others [13, 14]
     cells = []
     for sel in {bands._name(s): s for pair in claim.pairs for s in pair}.values():
-        v = [9.0, 9.0] if sel["algo"] == "maven" else [13.0, 14.0]
-        cells.append({"where": dict(sel), "paper": {"avg_tgt": _stat(13.0, 12.0, 14.0, v)}})
-    worse = [c for c in cells if c["where"]["algo"] == "reinforce-ap"]
-    worse[0]["paper"]["avg_tgt"] = _stat(8.0, 8.0, 8.0, [8.0, 8.0])
+        v = per_seed.get(sel["algo"], [13.0, 14.0])
+        cells.append({"where": dict(sel), "paper": {"avg_tgt": _stat(sum(v) / 2, *v, v)}})
     res = check_claim(claim, make_lookup({"5.4": cells}))
     assert res.verdict == NOT_REPRODUCED
     assert res.detail.startswith("algo=reinforce-ap,omega2=0.95 - algo=maven (at n_agents=3")
