@@ -97,7 +97,9 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
         "--seeds", default="0", help='seeds: "3", "0-4", "0,2,5" or a mix like "0-2,7"'
     )
     train.add_argument("--runs-dir", default="results/runs", help="run store folder")
-    train.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    train.add_argument(
+        "--device", type=_device, default="cpu", help="torch device: cpu, cuda or cuda:N"
+    )
     train.add_argument(
         "--workers", type=_positive_int, default=1, help="local processes (default 1)"
     )
@@ -277,6 +279,27 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
     return value
+
+
+def _device(text: str) -> str:
+    """A torch device this machine has, checked before any work (cuda:7 on a 1-GPU box)."""
+    if text == "cpu":
+        return text  # no torch import for the default
+    import torch
+
+    try:
+        dev = torch.device(text)
+    except RuntimeError:
+        dev = None
+    n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    if dev is not None and dev.type == "cpu":
+        return text
+    if dev is not None and dev.type == "cuda" and n and (dev.index or 0) < n:
+        return text
+    if not n:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: no CUDA device here; allowed cpu")
+    allowed = ", ".join(["cpu", "cuda", *(f"cuda:{k}" for k in range(n))])
+    raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed {allowed}")
 
 
 def _show_value(value: Any) -> str:

@@ -273,3 +273,34 @@ def test_env_flag_trains_qmix_on_the_two_step_game(tmp_path):
         argv + ["--game", "matrix-qtran"], cwd=ROOT, capture_output=True, text=True
     )
     assert bad.returncode == 2 and "contradicts --game 'matrix-qtran'" in bad.stderr
+
+
+@pytest.mark.parametrize(
+    "cuda, count, device, message",
+    [
+        (True, 2, "cuda:7", r"'cuda:7' is invalid: allowed cpu, cuda, cuda:0, cuda:1"),
+        (False, 0, "cuda:7", r"'cuda:7' is invalid: no CUDA device here; allowed cpu"),
+        (False, 0, "cuda", r"'cuda' is invalid: no CUDA device here; allowed cpu"),
+        (True, 1, "gpu", r"'gpu' is invalid: allowed cpu, cuda, cuda:0"),
+        (True, 1, "mps", r"'mps' is invalid: allowed cpu, cuda, cuda:0"),
+    ],
+)
+def test_unusable_device_is_one_line_before_any_work(
+    tmp_path, capsys, fake, monkeypatch, cuda, count, device, message
+):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: cuda)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: count)
+    code, _, err = train(tmp_path, capsys, "--device", device)
+    assert code == 2 and "Traceback" not in err
+    assert re.search("mtsearch train: error: argument --device: " + message, err), err
+    assert fake.trained == [] and not list(tmp_path.iterdir())
+
+
+def test_usable_devices_pass(monkeypatch):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    assert [cli._device(d) for d in ("cpu", "cuda", "cuda:1")] == ["cpu", "cuda", "cuda:1"]
