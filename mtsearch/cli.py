@@ -10,9 +10,11 @@ import argparse
 import dataclasses
 import math
 import re
+import socket
 import sys
 import types
 import typing
+import urllib.parse
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -36,6 +38,10 @@ TABLE_METRICS = (
     ("J_star", "J*", "{:.2f}"),
 )
 SHOW_PROTOCOLS = ("paper", "final")
+# Dask's own connect waits 30 s and ends in a traceback; a plain TCP dial answers sooner.
+SCHEDULER_TIMEOUT_S = 3.0
+DIALED_SCHEMES = ("tcp", "tls", "ws", "wss")  # inproc and ucx: nothing to dial from here
+DASK_PORT = 8786
 
 
 class TrainError(RuntimeError):
@@ -132,14 +138,15 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
             repro.set_defaults(run=_unavailable(err))
         else:
             reproduce_module.add_arguments(repro)
-            repro.set_defaults(run=lambda args, _p: _reproduce(reproduce_module, args))
+            repro.set_defaults(run=lambda args, p: _reproduce(reproduce_module, args, p))
     return parser
 
 
-def _reproduce(module: Any, args: argparse.Namespace) -> int:
+def _reproduce(module: Any, args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """The pipeline, with its input errors (corrupt result files, failed tasks) as one line."""
     from mtsearch.experiments.executor import ExecutorError
 
+    _check_scheduler(parser, getattr(args, "scheduler", None))
     try:
         return module.main(args) or 0
     except (ValueError, ExecutorError) as err:
@@ -325,6 +332,32 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def _check_scheduler(parser: argparse.ArgumentParser, given: str | None) -> None:
+    """--scheduler (else $MTSEARCH_SCHEDULER) well formed and answering, before any work."""
+    from mtsearch.experiments.executor import SCHEDULER_ENV, scheduler_address
+
+    flag = "--scheduler" if given else "$" + SCHEDULER_ENV
+    try:
+        address = scheduler_address(given)
+    except ValueError as err:
+        parser.error(f"argument {flag}: {str(err).split(' = ', 1)[-1]}")
+    if address is None or address.partition("://")[0] not in DIALED_SCHEMES:
+        return
+    tried = address.partition("://")[2]
+    try:
+        parts = urllib.parse.urlsplit("//" + tried)
+        tried = f"{parts.hostname}:{parts.port or DASK_PORT}"
+        socket.create_connection(
+            (parts.hostname, parts.port or DASK_PORT), timeout=SCHEDULER_TIMEOUT_S
+        ).close()
+    except (OSError, ValueError) as err:
+        reason = getattr(err, "strerror", None) or str(err) or type(err).__name__
+        parser.error(
+            f"argument {flag}: {address} is unreachable (tried {tried} for up to "
+            f"{SCHEDULER_TIMEOUT_S:g} s: {reason})"
+        )
+
+
 def _config_error(parser: argparse.ArgumentParser, err: ValueError, prefix: str, taken) -> None:
     """Turn 'Owner.field = value is invalid: ...' into argparse's 'argument --flag: ...'."""
     m = re.match(r"^[\w.]+?\.(\w+)((?:\[\d+\])*) = (.*)$", str(err), re.S)
@@ -362,6 +395,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         specs = [RunSpec(args.algo, env, algo_kw, s) for s in seeds]
     except ValueError as err:
         _config_error(parser, err, "algo", env_fields)
+    _check_scheduler(parser, args.scheduler)
 
     store = RunStore(args.runs_dir)
     todo = []

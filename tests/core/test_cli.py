@@ -1,7 +1,9 @@
 import json
 import re
+import socket
 import subprocess
 import sys
+import time
 import types
 from pathlib import Path
 
@@ -304,3 +306,59 @@ def test_usable_devices_pass(monkeypatch):
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
     assert [cli._device(d) for d in ("cpu", "cuda", "cuda:1")] == ["cpu", "cuda", "cuda:1"]
+
+
+def closed_loopback_port() -> int:
+    """A loopback port nothing listens on (bound, then released)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_scheduler_is_one_line_within_seconds(tmp_path, capsys, fake):
+    address = f"tcp://127.0.0.1:{closed_loopback_port()}"
+    t0 = time.perf_counter()
+    code, _, err = train(tmp_path, capsys, "--scheduler", address, "--episodes", "2")
+    assert time.perf_counter() - t0 < 10
+    assert code == 2 and "Traceback" not in err and fake.trained == []
+    assert f"argument --scheduler: {address} is unreachable (tried 127.0.0.1:" in err, err
+
+
+def test_scheduler_from_the_environment_is_named_as_such(tmp_path, capsys, fake, monkeypatch):
+    monkeypatch.setenv("MTSEARCH_SCHEDULER", f"tcp://127.0.0.1:{closed_loopback_port()}")
+    code, _, err = train(tmp_path, capsys, "--episodes", "2")
+    assert code == 2 and "argument $MTSEARCH_SCHEDULER: tcp://127.0.0.1:" in err
+    monkeypatch.setenv("MTSEARCH_SCHEDULER", "localhost:8786")
+    code, _, err = train(tmp_path, capsys, "--episodes", "2")
+    assert code == 2 and "argument $MTSEARCH_SCHEDULER: 'localhost:8786' is invalid" in err
+    assert "Traceback" not in err and fake.trained == []
+
+
+def test_malformed_scheduler_is_an_argparse_error(tmp_path, capsys, fake):
+    code, _, err = train(tmp_path, capsys, "--scheduler", "localhost:8786")
+    assert code == 2 and "argument --scheduler: 'localhost:8786' is invalid: allowed" in err
+    code, _, err = train(tmp_path, capsys, "--scheduler", "tcp://127.0.0.1:port")
+    assert code == 2 and "argument --scheduler: tcp://127.0.0.1:port is unreachable" in err
+
+
+def test_listening_scheduler_passes_the_check(capsys):
+    parser = cli.build_parser()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        cli._check_scheduler(parser, f"tcp://127.0.0.1:{s.getsockname()[1]}")
+
+
+def test_reproduce_checks_its_scheduler_before_the_pipeline(monkeypatch, capsys):
+    calls = []
+    module = types.ModuleType("mtsearch.experiments.reproduce")
+    module.add_arguments = lambda p: p.add_argument("--scheduler", default=None)
+    module.main = lambda args: calls.append(args) or 0
+    import mtsearch.experiments
+
+    monkeypatch.setitem(sys.modules, "mtsearch.experiments.reproduce", module)
+    monkeypatch.setattr(mtsearch.experiments, "reproduce", module, raising=False)
+    address = f"tcp://127.0.0.1:{closed_loopback_port()}"
+    code, _, err = run_main(["reproduce", "--scheduler", address], capsys)
+    assert code == 2 and f"argument --scheduler: {address} is unreachable" in err
+    assert calls == []
