@@ -12,6 +12,7 @@ import math
 import re
 import socket
 import sys
+import tempfile
 import types
 import typing
 import urllib.parse
@@ -147,6 +148,10 @@ def _reproduce(module: Any, args: argparse.Namespace, parser: argparse.ArgumentP
     from mtsearch.experiments.executor import ExecutorError
 
     _check_scheduler(parser, getattr(args, "scheduler", None))
+    if hasattr(args, "results_dir"):
+        results = _results_dir(args)
+        for folder in (results, results / "runs"):
+            _check_writable(parser, "--results-dir", folder)
     try:
         return module.main(args) or 0
     except (ValueError, ExecutorError) as err:
@@ -332,6 +337,23 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def _results_dir(args: argparse.Namespace) -> Path:
+    from mtsearch.experiments.section import default_results_dir
+
+    return Path(args.results_dir or default_results_dir(getattr(args, "profile", "paper")))
+
+
+def _check_writable(parser: argparse.ArgumentParser, flag: str, folder: Path) -> None:
+    """Create the folder and write a probe file in it, so a bad path fails before training
+    rather than when the first run is saved."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-probe-"):
+            pass
+    except OSError as err:
+        parser.error(f"argument {flag}: {folder} is not a writable folder ({err.strerror or err})")
+
+
 def _check_scheduler(parser: argparse.ArgumentParser, given: str | None) -> None:
     """--scheduler (else $MTSEARCH_SCHEDULER) well formed and answering, before any work."""
     from mtsearch.experiments.executor import SCHEDULER_ENV, scheduler_address
@@ -409,6 +431,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         print(f"mtsearch train: error: {err}", file=sys.stderr)
         return 1
     if todo:
+        _check_writable(parser, "--runs-dir", store.root)
         try:
             _train_specs(algorithm, todo, store, args)
         except (RunStoreError, TrainError, PartialStateError) as err:

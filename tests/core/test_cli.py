@@ -1,4 +1,5 @@
 import json
+import os
 import re
 import socket
 import subprocess
@@ -361,4 +362,51 @@ def test_reproduce_checks_its_scheduler_before_the_pipeline(monkeypatch, capsys)
     address = f"tcp://127.0.0.1:{closed_loopback_port()}"
     code, _, err = run_main(["reproduce", "--scheduler", address], capsys)
     assert code == 2 and f"argument --scheduler: {address} is unreachable" in err
+    assert calls == []
+
+
+@pytest.mark.parametrize("where", ["under-a-file", "a-file"])
+def test_runs_dir_that_is_no_folder_stops_before_training(tmp_path, capsys, fake, where):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a regular file")
+    runs = blocker / "runs" if where == "under-a-file" else blocker
+    code, _, err = run_main(["train", "--algo", "fake", "--runs-dir", str(runs)], capsys)
+    assert code == 2 and "Traceback" not in err and fake.trained == []
+    assert f"argument --runs-dir: {runs} is not a writable folder" in err, err
+
+
+def test_read_only_runs_dir_stops_before_training(tmp_path, capsys, fake):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    runs.chmod(0o555)
+    try:
+        if os.access(runs, os.W_OK):
+            pytest.skip("this user (root) writes to read-only folders")
+        code, _, err = run_main(["train", "--algo", "fake", "--runs-dir", str(runs)], capsys)
+    finally:
+        runs.chmod(0o755)
+    assert code == 2 and f"argument --runs-dir: {runs} is not a writable folder" in err
+    assert fake.trained == []
+
+
+def test_runs_dir_is_created_and_left_without_probe_files(tmp_path, capsys, fake):
+    runs = tmp_path / "new" / "runs"
+    code, _, err = train(tmp_path, capsys, "--runs-dir", str(runs), "--episodes", "2")
+    assert code == 0, err
+    assert [p.suffix for p in sorted(runs.iterdir())] == [".json", ".npz"]
+
+
+def test_reproduce_checks_its_results_dir_before_the_pipeline(tmp_path, monkeypatch, capsys):
+    calls = []
+    module = types.ModuleType("mtsearch.experiments.reproduce")
+    module.add_arguments = lambda p: p.add_argument("--results-dir", default=None)
+    module.main = lambda args: calls.append(args) or 0
+    import mtsearch.experiments
+
+    monkeypatch.setitem(sys.modules, "mtsearch.experiments.reproduce", module)
+    monkeypatch.setattr(mtsearch.experiments, "reproduce", module, raising=False)
+    (tmp_path / "blocker").write_text("a regular file")
+    results = tmp_path / "blocker" / "results"
+    code, _, err = run_main(["reproduce", "--results-dir", str(results)], capsys)
+    assert code == 2 and f"argument --results-dir: {results} is not a writable folder" in err
     assert calls == []
