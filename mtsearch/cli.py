@@ -184,14 +184,13 @@ def _add_dataclass_flags(group, cls: type, prefix: str, taken: Iterable[str]) ->
     hints = typing.get_type_hints(cls)
     taken = set(taken)
     for f in dataclasses.fields(cls):
-        flag = f.name if f.name not in taken else f"{prefix}_{f.name}"
         parse, metavar, choices = _parser_for(f.name, hints[f.name])
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         text = f"default {_show_value(default)}"
         if choices is not None:
             text = "one of " + ", ".join(str(c) for c in choices) + "; " + text
         group.add_argument(
-            "--" + flag.replace("_", "-"),
+            _flag(f.name, prefix, taken),
             dest=f"{prefix}:{f.name}",
             type=parse,
             metavar=metavar,
@@ -380,14 +379,56 @@ def _check_scheduler(parser: argparse.ArgumentParser, given: str | None) -> None
         )
 
 
-def _config_error(parser: argparse.ArgumentParser, err: ValueError, prefix: str, taken) -> None:
-    """Turn 'Owner.field = value is invalid: ...' into argparse's 'argument --flag: ...'."""
+def _config_error(
+    parser: argparse.ArgumentParser,
+    err: ValueError,
+    prefix: str,
+    taken: Iterable[str],
+    given: dict[str, Any],
+    build: Callable[[dict[str, Any]], Any],
+) -> None:
+    """Turn 'Owner.field = value is invalid: ...' into argparse's 'argument --flag: ...'. A field
+    left at its default is no flag the user typed: name the flag that made the default invalid.
+    `build` makes the config from some of the `given` fields."""
     m = re.match(r"^[\w.]+?\.(\w+)((?:\[\d+\])*) = (.*)$", str(err), re.S)
     if m is None:
         parser.error(str(err))
-    name = m.group(1)
-    flag = name if name not in taken else f"{prefix}_{name}"
-    parser.error(f"argument --{flag.replace('_', '-')}{m.group(2)}: {m.group(3)}")
+    name, index, rest = m.groups()
+    flag = _flag(name, prefix, taken)
+    value, _, allowed = rest.partition(" is invalid: allowed ")
+    if name in given or not allowed:
+        parser.error(f"argument {flag}{index}: {rest}")
+    culprits = [k for k in given if _fails_on(build, {k: given[k]}, name)]
+    if not culprits:
+        parser.error(f"argument {flag}: its default {value} is invalid here: allowed {allowed}")
+    set_by = " ".join(f"{_flag(k, prefix, taken)} {_show_value(given[k])}" for k in culprits)
+    parser.error(f"{set_by} needs {flag} {_needs(allowed, value)} (default {value})")
+
+
+def _fails_on(build: Callable[[dict[str, Any]], Any], kw: dict[str, Any], name: str) -> bool:
+    try:
+        build(kw)
+    except ValueError as err:
+        return re.match(rf"^[\w.]+?\.{name}\b", str(err)) is not None
+    return False
+
+
+def _needs(allowed: str, value: str) -> str:
+    """'an integer in [2, 6]' missed by a default of 51 -> 'at most 6'."""
+    m = re.fullmatch(r"an integer (?:in \[(-?\d+), (-?\d+)\]|>= (-?\d+))", allowed)
+    if m is None or not re.fullmatch(r"-?\d+", value):
+        return f"to be {allowed}"
+    lo, hi = int(m.group(1) or m.group(3)), m.group(2) and int(m.group(2))
+    if hi is not None and int(value) > hi:
+        return f"at most {hi}"
+    if int(value) < lo:
+        return f"at least {lo}"
+    return f"to be {allowed}"
+
+
+def _flag(name: str, prefix: str, taken: Iterable[str]) -> str:
+    """--field, or --prefix-field where a core or env flag already has that name."""
+    return "--" + (name if name not in taken else f"{prefix}_{name}").replace("_", "-")
 
 
 # ---- train ----------------------------------------------------------------------------------
@@ -404,7 +445,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     try:
         env = EnvConfig(**env_kw)
     except ValueError as err:
-        _config_error(parser, err, "env", CORE_FLAGS)
+        _config_error(parser, err, "env", CORE_FLAGS, env_kw, lambda kw: EnvConfig(**kw))
     algorithm = get_algorithm(args.algo)
     if args.env != "search":
         if "game" not in {f.name for f in dataclasses.fields(algorithm.config_cls)}:
@@ -416,7 +457,11 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     try:
         specs = [RunSpec(args.algo, env, algo_kw, s) for s in seeds]
     except ValueError as err:
-        _config_error(parser, err, "algo", env_fields)
+
+        def build(kw: dict[str, Any]) -> RunSpec:
+            return RunSpec(args.algo, env, kw, seeds[0])
+
+        _config_error(parser, err, "algo", env_fields, algo_kw, build)
     _check_scheduler(parser, args.scheduler)
 
     store = RunStore(args.runs_dir)

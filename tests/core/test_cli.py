@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import os
 import re
@@ -10,11 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from core_fakes import install
+from core_fakes import FakeAlgorithm, FakeConfig, install
 
 import mtsearch.cli as cli
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec, RunStore
+from mtsearch.validation import check_int
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -410,3 +412,43 @@ def test_reproduce_checks_its_results_dir_before_the_pipeline(tmp_path, monkeypa
     code, _, err = run_main(["reproduce", "--results-dir", str(results)], capsys)
     assert code == 2 and f"argument --results-dir: {results} is not a writable folder" in err
     assert calls == []
+
+
+@dataclasses.dataclass(frozen=True)
+class CoupledConfig(FakeConfig):
+    """Like reinforce-ap: checkpoints must fit in episodes + 1."""
+
+    checkpoints: int = 11
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_int("CoupledConfig", "checkpoints", self.checkpoints, 2, self.episodes + 1)
+
+
+@pytest.fixture
+def coupled(monkeypatch):
+    algo = FakeAlgorithm("coupled")
+    algo.config_cls = CoupledConfig
+    return install(monkeypatch, {"coupled": algo})["coupled"]
+
+
+def test_default_made_invalid_by_a_set_flag_names_what_to_change(tmp_path, capsys, coupled):
+    argv = ["train", "--algo", "coupled", "--runs-dir", str(tmp_path), "--episodes", "5"]
+    code, _, err = run_main(argv, capsys)
+    assert code == 2 and coupled.trained == []
+    assert "error: --episodes 5 needs --checkpoints at most 6 (default 11)" in err, err
+    code, _, err = run_main([*argv, "--checkpoints", "9"], capsys)
+    assert code == 2 and "argument --checkpoints: 9 is invalid: allowed an integer in [2, 6]" in err
+
+
+def test_reinforce_episodes_flag_alone_says_to_lower_checkpoints(tmp_path, capsys):
+    argv = ["train", "--episodes", "5", "--runs-dir", str(tmp_path)]
+    code, _, err = run_main(argv, capsys)
+    assert code == 2 and "--episodes 5 needs --checkpoints at most 6 (default 51)" in err, err
+
+
+def test_needs_phrases_the_bound_the_default_missed():
+    assert cli._needs("an integer in [2, 6]", "51") == "at most 6"
+    assert cli._needs("an integer in [2, 6]", "1") == "at least 2"
+    assert cli._needs("an integer >= 50", "3") == "at least 50"
+    assert cli._needs("one of 'a', 'b'", "'c'") == "to be one of 'a', 'b'"
