@@ -45,6 +45,18 @@ DIALED_SCHEMES = ("tcp", "tls", "ws", "wss")  # inproc and ucx: nothing to dial 
 DASK_PORT = 8786
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """Adds '(default X)' to every flag whose help does not state its default itself."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if not action.option_strings or "default" in text:
+            return text
+        if action.default is None or action.default is argparse.SUPPRESS:
+            return text
+        return f"{text} (default {str(action.default).replace('%', '%%')})"
+
+
 class TrainError(RuntimeError):
     """Some populations failed to train; the others are stored."""
 
@@ -79,7 +91,9 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
     """The parser; `algo` picks whose config fields `train` offers as flags, and the
     reproduction pipeline's own flags are imported only when `with_reproduce`."""
     parser = argparse.ArgumentParser(
-        prog="mtsearch", description="Multi-agent massive-target search (Wang & Fang)."
+        prog="mtsearch",
+        description="Multi-agent massive-target search (Wang & Fang).",
+        formatter_class=HelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", metavar="{train,show,reproduce}")
     names = algorithm_names()
@@ -87,6 +101,7 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
     train = sub.add_parser(
         "train",
         help="train runs (one per seed) into the run store",
+        formatter_class=HelpFormatter,
         usage="mtsearch train [--algo NAME] [--seeds SEEDS] [--ENV-FIELD VALUE ...] "
         "[--ALGO-FIELD VALUE ...] (-h lists every flag)",
     )
@@ -126,11 +141,19 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
         )
     train.set_defaults(run=_train, command_parser=train)
 
-    show = sub.add_parser("show", help="metrics table of a run file or of a folder of runs")
+    show = sub.add_parser(
+        "show",
+        help="metrics table of a run file or of a folder of runs",
+        formatter_class=HelpFormatter,
+    )
     show.add_argument("path", metavar="RUN_OR_DIR", help="a run's .json/.npz, or a run folder")
     show.set_defaults(run=_show, command_parser=show)
 
-    repro = sub.add_parser("reproduce", help="the paper's experiments (mtsearch.experiments)")
+    repro = sub.add_parser(
+        "reproduce",
+        help="the paper's experiments (mtsearch.experiments)",
+        formatter_class=HelpFormatter,
+    )
     repro.set_defaults(command_parser=repro)
     if with_reproduce:
         try:
@@ -185,6 +208,9 @@ def _add_dataclass_flags(group, cls: type, prefix: str, taken: Iterable[str]) ->
     taken = set(taken)
     for f in dataclasses.fields(cls):
         parse, metavar, choices = _parser_for(f.name, hints[f.name])
+        if choices is None and hints[f.name] is str:
+            choices = _checked_choices(cls, f.name)
+            metavar = "{" + ",".join(choices) + "}" if choices else metavar
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         text = f"default {_show_value(default)}"
         if choices is not None:
@@ -197,6 +223,18 @@ def _add_dataclass_flags(group, cls: type, prefix: str, taken: Iterable[str]) ->
             default=argparse.SUPPRESS,
             help=text,
         )
+
+
+def _checked_choices(cls: type, name: str) -> tuple[str, ...] | None:
+    """The values a config's own check allows for a text field, read from its 'allowed one of'
+    answer to a value no field takes: the help lists them without a copy kept here."""
+    try:
+        cls(**{name: "\0"})
+    except (ValueError, TypeError) as err:
+        m = re.search(rf"\.{name} = .* is invalid: allowed one of (.*)$", str(err))
+        if m:
+            return tuple(re.findall(r"'([^']*)'", m.group(1)))
+    return None
 
 
 def _parser_for(name: str, tp: Any) -> tuple[Callable[[str], Any], str, tuple | None]:

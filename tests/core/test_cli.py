@@ -452,3 +452,48 @@ def test_needs_phrases_the_bound_the_default_missed():
     assert cli._needs("an integer in [2, 6]", "1") == "at least 2"
     assert cli._needs("an integer >= 50", "3") == "at least 50"
     assert cli._needs("one of 'a', 'b'", "'c'") == "to be one of 'a', 'b'"
+
+
+def help_blocks(argv, capsys, monkeypatch) -> dict[str, str]:
+    """--help text as {first flag of an option: its whole entry, wrapped lines joined}."""
+    monkeypatch.setenv("COLUMNS", "100")
+    code, out, _ = run_main([*argv, "--help"], capsys)
+    assert code == 0
+    blocks: dict[str, str] = {}
+    flag = None
+    for line in out.splitlines():
+        m = re.match(r"^  (-[-\w]+)", line)
+        if m:
+            flag = m.group(1)
+            blocks[flag] = line
+        elif flag and line.startswith("   "):
+            blocks[flag] += " " + line.strip()
+        else:
+            flag = None
+    return blocks
+
+
+@pytest.mark.parametrize("argv", [["train"], ["train", "--algo", "qmix"], ["reproduce"]])
+def test_help_shows_every_default_and_every_choice(argv, capsys, monkeypatch):
+    blocks = help_blocks(argv, capsys, monkeypatch)
+    parser = cli.build_parser(cli._algo_in(argv), with_reproduce=argv[0] == "reproduce")
+    sub = parser._subparsers._group_actions[0].choices[argv[0]]
+    assert len(blocks) == len(sub._actions) > 5
+    for flag, text in blocks.items():
+        if flag != "-h":
+            assert "default" in text, text
+    for action in sub._actions:
+        for choice in action.choices or ():
+            assert str(choice) in blocks[action.option_strings[0]]
+
+
+def test_help_lists_choices_the_configs_check(capsys, monkeypatch):
+    blocks = help_blocks(["train"], capsys, monkeypatch)
+    assert "default results/runs" in blocks["--runs-dir"]
+    assert "default 0" in blocks["--seeds"] and "default cpu" in blocks["--device"]
+    assert re.search(
+        r"one of preference, sample, greedy; default preference", blocks["--selection"]
+    )
+    qmix = help_blocks(["train", "--algo", "qmix"], capsys, monkeypatch)
+    assert "one of search, two-step, matrix-qtran; default search" in qmix["--game"]
+    assert "{search,two-step,matrix-qtran}" in qmix["--game"]
