@@ -35,6 +35,14 @@ class GreedyPolicy(Protocol):
         """Greedy actions [B, N] (int) for obs [B, N, D]; rows with active[b] False are ignored."""
 
 
+def _seed_episodes(policy, seeds, streams) -> None:
+    """A policy that samples (SPEC §2.1 S2) draws from its own stream per episode, keyed on the
+    episode's env stream key (seeds[b], streams[b]); so a replay repeats the episode exactly."""
+    seeder = getattr(policy, "seed_episodes", None)
+    if seeder is not None:
+        seeder(np.asarray(seeds, dtype=np.uint64), np.asarray(streams, dtype=np.uint64))
+
+
 def checkpoint_episodes(episodes: int, checkpoints: int) -> np.ndarray:
     """Training-episode index of each checkpoint: 0 and every episodes/(checkpoints-1) after."""
     check_int("protocol", "checkpoints", checkpoints, 2)
@@ -60,10 +68,11 @@ def episode_summary(env, reward: np.ndarray, wall_s: float) -> dict[str, np.ndar
     }
 
 
-def _play(policy: GreedyPolicy, env, runs: np.ndarray) -> dict[str, np.ndarray]:
+def _play(policy: GreedyPolicy, env, runs: np.ndarray, seeds, streams) -> dict[str, np.ndarray]:
     start = time.perf_counter()
     obs = env.reset()
     policy.reset(runs)
+    _seed_episodes(policy, seeds, streams)
     total = np.zeros(len(runs))
     done = np.asarray(env.done)
     while not done.all():
@@ -100,7 +109,7 @@ def run_episodes(
     out = {key: np.empty((k, n_episodes)) for key in EPISODE_KEYS}
     if n_episodes == 1:
         env = BatchedSearchEnv(configs, seed=seeds, stream=stream)
-        res = _play(policy, env, np.arange(k))
+        res = _play(policy, env, np.arange(k), seeds, np.full(k, stream))
         for key, v in res.items():
             out[key][:, 0] = v
     else:
@@ -108,7 +117,9 @@ def run_episodes(
             for j0 in range(0, n_episodes, batch):
                 b = min(batch, n_episodes - j0)
                 env = BatchedSearchEnv(configs[r], num_envs=b, seed=seeds[r], stream=stream + j0)
-                res = _play(policy, env, np.full(b, r))
+                res = _play(
+                    policy, env, np.full(b, r), np.full(b, seeds[r]), stream + j0 + np.arange(b)
+                )
                 for key, v in res.items():
                     out[key][r, j0 : j0 + b] = v
     for key in ("targets_found", "length"):
@@ -136,6 +147,7 @@ def record_trajectory(
     env = BatchedSearchEnv(env_config, num_envs=1, seed=int(seed), stream=int(stream))
     obs = env.reset()
     policy.reset(np.array([run]))
+    _seed_episodes(policy, [seed], [stream])
     positions = [np.array(env.agent_pos[0])]
     heading = [np.array(env.heading[0])]
     actions, rewards = [], []

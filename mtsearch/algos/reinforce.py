@@ -17,6 +17,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -27,6 +28,7 @@ import numpy as np
 import torch
 from numba import njit
 
+from mtsearch import rng
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
@@ -42,7 +44,7 @@ from mtsearch.algos.policy import (
     new_records,
 )
 from mtsearch.algos.registry import population_specs
-from mtsearch.algos.selection import SELECTIONS, Selector
+from mtsearch.algos.selection import GREEDY, SAMPLE, SELECTIONS, Selector, select_actions
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import (
     CHECKPOINT_STREAM,
@@ -52,14 +54,34 @@ from mtsearch.protocol import (
     final_protocol,
     run_episodes,
 )
+from mtsearch.readings import without_defaults
 from mtsearch.runs import build_result, typed_episodes
 from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
+# Learner diagnostics per training episode (SPEC §2.1): mean entropy of softmax(h) over the
+# agent steps, share of steps with G_t > 0, G_0, and the grad norm before clipping.
+DIAGNOSTIC_KEYS = ("entropy", "positive_return_share", "return0", "grad_norm")
+READING_CHOICES = {
+    "preference_action": ("argmax", "sample"),
+    "log_prob": ("p", "behaviour"),
+    "eval_action": ("argmax", "sample"),
+    "eps_schedule": ("linear", "decay"),
+    "loss_norm": ("steps", "steps_agents"),
+    "returns": ("raw", "centred"),
+}
+READING_DEFAULTS = {
+    **{name: allowed[0] for name, allowed in READING_CHOICES.items()},
+    "eps_decay": 0.00064,
+    "eps_min": 0.02,
+}
 # Partial files (mtsearch.algos.partial) of this trainer; bump when their contents change or
 # the numerics do (2: the fused numba forward rounds differently, so a task never resumes
-# across the change half in one rounding and half in the other).
-PARTIAL_TRAINER, PARTIAL_VERSION = "reinforce-population", 2
+# across the change half in one rounding and half in the other; 3: the diagnostics curves).
+PARTIAL_TRAINER, PARTIAL_VERSION = "reinforce-population", 3
+# S2's evaluation draws: stream key (seed, EVAL_SAMPLE_STREAM + the episode's env stream), above
+# every env and selection stream.
+EVAL_SAMPLE_STREAM = 1 << 32
 
 
 @dataclass(frozen=True)
@@ -74,10 +96,19 @@ class ReinforceConfig:
     lr: float = 1e-4
     rmsprop_alpha: float = 0.99  # torch default
     rmsprop_eps: float = 1e-8  # torch default
-    grad_clip: float = 10.0  # max global grad norm per run
+    grad_clip: float | None = 10.0  # max global grad norm per run; None: no clipping (S4)
     hidden: int = 64
     checkpoints: int = 51  # paper protocol: before training and after every M_e/50 episodes
     final_episodes: int = 500  # final protocol: greedy episodes of the trained policy
+    # The readings SPEC §2.1 leaves open; each default is SPEC §2's reading.
+    preference_action: str = "argmax"  # S1: argmax of Eq. 21's score, or a sample of it
+    log_prob: str = "p"  # S1: the loss's log-probability: of p, or of the sampled score
+    eval_action: str = "argmax"  # S2: protocols play argmax p, or sample p (at ε = 0)
+    eps_schedule: str = "linear"  # S3: linear eps_start → eps_end, or a per-episode decay
+    eps_decay: float = 0.00064  # S3 "decay": ε falls this much per episode ...
+    eps_min: float = 0.02  # ... to this floor
+    loss_norm: str = "steps"  # S4: Eq. 19's sum divided by T, or by T·N_R
+    returns: str = "raw"  # S5: G_t as is, or centred on the episode's mean G_t
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -89,18 +120,43 @@ class ReinforceConfig:
         check_real(o, "lr", self.lr, 0.0, 1.0, lo_open=True)
         check_real(o, "rmsprop_alpha", self.rmsprop_alpha, 0.0, 1.0, hi_open=True)
         check_real(o, "rmsprop_eps", self.rmsprop_eps, 0.0, 1.0, lo_open=True)
-        check_real(o, "grad_clip", self.grad_clip, 0.0, lo_open=True)
+        if self.grad_clip is not None:
+            check_real(o, "grad_clip", self.grad_clip, 0.0, lo_open=True)
         check_int(o, "hidden", self.hidden, 1, 4096)
         check_int(o, "checkpoints", self.checkpoints, 2, self.episodes + 1)
         check_int(o, "final_episodes", self.final_episodes, 1, 10**7)
+        for name, allowed in READING_CHOICES.items():
+            check_choice(o, name, getattr(self, name), allowed)
+        check_real(o, "eps_decay", self.eps_decay, 0.0, 1.0)
+        check_real(o, "eps_min", self.eps_min, 0.0, 1.0)
+        if self.selection != "preference":
+            for name in ("preference_action", "log_prob"):
+                if getattr(self, name) != READING_CHOICES[name][0]:
+                    fail(
+                        o,
+                        name,
+                        getattr(self, name),
+                        f"{READING_CHOICES[name][0]!r} with selection {self.selection!r} "
+                        "(a reading of Algorithm 2's preference selection only)",
+                    )
+        if self.log_prob == "behaviour" and self.preference_action == "argmax":
+            fail(
+                o,
+                "log_prob",
+                self.log_prob,
+                "'p' with preference_action 'argmax' (an argmax has no probability of its own)",
+            )
 
     def epsilon(self, episode: int) -> float:
-        """ε of a training episode: linear from eps_start (first) to eps_end (last), SPEC §2."""
+        """ε of a training episode: linear from eps_start (first) to eps_end (last), SPEC §2;
+        or (S3 "decay") eps_start less eps_decay per episode, down to eps_min."""
+        if self.eps_schedule == "decay":
+            return max(self.eps_min, self.eps_start - self.eps_decay * episode)
         frac = episode / (self.episodes - 1) if self.episodes > 1 else 1.0
         return self.eps_start + (self.eps_end - self.eps_start) * frac
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return without_defaults(dataclasses.asdict(self), READING_DEFAULTS)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ReinforceConfig:
@@ -145,19 +201,70 @@ def mixed_log_prob(logits: torch.Tensor, actions: torch.Tensor, eps: torch.Tenso
     return torch.logaddexp(logp + torch.log1p(-e), torch.log(e / n_act))
 
 
+def score_log_prob(
+    logits: torch.Tensor,
+    actions: torch.Tensor,
+    eps: torch.Tensor,
+    omega2: torch.Tensor,
+    lam: torch.Tensor,
+) -> torch.Tensor:
+    """log q(a) of the normalised Eq. 21 score q ∝ ω₂·p + (1 − ω₂)·λ_t that S1's "sample"
+    reading draws from; λ [K, T, R, A] are the rollout's draws, held fixed."""
+    n_act = logits.shape[-1]
+    e = eps.view(-1, 1, 1, 1)
+    w = omega2.view(-1, 1, 1, 1)
+    p = (1.0 - e) * torch.softmax(logits, dim=-1) + e / n_act  # Algorithm 2 step 3
+    score = w * p + (1.0 - w) * lam  # Eq. 21
+    chosen = score.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+    return torch.log(chosen) - torch.log(score.sum(dim=-1))
+
+
 def reinforce_loss(
     logits: torch.Tensor,
     actions: torch.Tensor,
     returns: torch.Tensor,
     lengths: torch.Tensor,
     eps: torch.Tensor,
+    behaviour: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Per-run loss [K] = −(1/T_k) Σ_t Σ_i G_t·log p(a_ti) over the run's T_k steps (Eq. 19).
 
-    returns [K, T] must be zero after each run's episode end (that is the mask).
+    returns [K, T] must be zero after each run's episode end (that is the mask); lengths [K]
+    is the divisor (T_k, or T_k·N_R under S4). `behaviour` = (on [K] bool, ω₂ [K], λ
+    [K, T, R, A]) takes log q of the sampled score instead of log p for the runs `on` (S1).
     """
     logp = mixed_log_prob(logits, actions, eps)
+    if behaviour is not None:
+        on, omega2, lam = behaviour
+        logq = score_log_prob(logits, actions, eps, omega2, lam)
+        logp = torch.where(on.view(-1, 1, 1), logq, logp)
     return -(returns.unsqueeze(-1) * logp).sum(dim=(1, 2)) / lengths  # Eq. 19
+
+
+def centre_returns(returns: np.ndarray, lengths: np.ndarray, rows: np.ndarray) -> None:
+    """S5: G_t less the mean G_t of the episode's steps, in place, for the runs `rows`; steps
+    after an episode's end stay zero."""
+    for k in np.flatnonzero(rows):
+        n = lengths[k]
+        if n > 0:
+            returns[k, :n] -= returns[k, :n].mean()
+
+
+def episode_diagnostics(
+    logits: np.ndarray, returns: np.ndarray, lengths: np.ndarray
+) -> dict[str, np.ndarray]:
+    """DIAGNOSTIC_KEYS but grad_norm, per run [K], from the rollout's logits [K, T, R, A] and
+    the (uncentred) returns [K, T] of its first lengths[k] steps (later rows may be stale)."""
+    t_max = returns.shape[1]
+    valid = np.arange(t_max)[None, :] < lengths[:, None]  # [K, T]
+    logp = torch.log_softmax(torch.from_numpy(logits).double(), dim=-1)
+    ent = -(logp.exp() * logp).sum(dim=-1).mean(dim=-1).numpy()  # [K, T]
+    steps = np.maximum(lengths, 1)
+    return {
+        "entropy": np.where(valid, ent, 0.0).sum(axis=1) / steps,
+        "positive_return_share": ((returns > 0) & valid).sum(axis=1) / steps,
+        "return0": returns[:, 0].copy(),
+    }
 
 
 def check_device(device) -> torch.device:
@@ -183,6 +290,14 @@ def single_thread() -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+class TrainingDiverged(ValueError):
+    """A run's gradient norm became non-finite; `runs` are their indices in the population."""
+
+    def __init__(self, runs: list[int], message: str = "") -> None:
+        super().__init__(message or f"non-finite gradient norm in runs {runs}")
+        self.runs = runs
+
+
 class StackedRMSprop:
     """RMSprop with per-run hyper-parameters on stacked [K, ...] parameters, with per-run
     global grad-norm clipping (as torch's clip_grad_norm_ applied to each run alone)."""
@@ -200,16 +315,32 @@ class StackedRMSprop:
         self.square_avg = [torch.zeros_like(p) for p in params]
 
     def grad_norms(self) -> torch.Tensor:
-        """Global grad norm of each run [K]."""
+        """Global grad norm of each run [K]. Summed in float32; where that sum overflows, the
+        run's norm is summed again in float64 (finite unless the norm itself exceeds float32)."""
+        norms = self._sum_squares(torch.float32).sqrt()
+        over = torch.isinf(norms)
+        if over.any():
+            wide = self._sum_squares(torch.float64).sqrt()
+            norms = torch.where(over, wide.to(torch.float32), norms)
+        return norms
+
+    def _sum_squares(self, dtype: torch.dtype) -> torch.Tensor:
         total = None
         for p in self.params:
-            s = p.grad.pow(2).sum(dim=tuple(range(1, p.ndim)))
+            s = p.grad.to(dtype).pow(2).sum(dim=tuple(range(1, p.ndim)))
             total = s if total is None else total + s
-        return total.sqrt()
+        return total
 
     @torch.no_grad()
     def step(self) -> torch.Tensor:
+        """Clip and apply each run's gradient; returns the norms before clipping [K]. With a
+        non-finite norm in any run nothing is applied and TrainingDiverged names the runs."""
         norms = self.grad_norms()
+        bad = ~torch.isfinite(norms)
+        if bad.any():
+            for p in self.params:
+                p.grad = None
+            raise TrainingDiverged(torch.nonzero(bad).flatten().tolist())
         coef = (self.max_norm / (norms + 1e-6)).clamp(max=1.0)
         for p, sq in zip(self.params, self.square_avg, strict=True):
             shape = (-1,) + (1,) * (p.ndim - 1)
@@ -221,14 +352,24 @@ class StackedRMSprop:
 
 
 class StackGreedyPolicy:
-    """Greedy (ε = 0, argmax h) play of a PolicyStack's runs, for the evaluation protocols."""
+    """ε = 0 play of a PolicyStack's runs, for the evaluation protocols: argmax p, or (runs
+    with sample[k], SPEC §2.1 S2) a ~ p drawn from a stream keyed on the episode."""
 
-    def __init__(self, stack: PolicyStack) -> None:
+    def __init__(self, stack: PolicyStack, sample: np.ndarray | None = None) -> None:
         self.stack = stack
         self._play: PolicyStack | None = None
+        k = stack.params["w_fc"].shape[0]
+        self.sample = np.zeros(k, dtype=bool) if sample is None else np.asarray(sample, bool)
+        self._states: np.ndarray | None = None
+
+    def seed_episodes(self, seeds: np.ndarray, streams: np.ndarray) -> None:
+        if (self._mode == SAMPLE).any():
+            self._states = rng.new_streams(seeds, streams + EVAL_SAMPLE_STREAM)
 
     def reset(self, runs: np.ndarray) -> None:
         runs = np.asarray(runs)
+        self._mode = np.where(self.sample[runs], SAMPLE, GREEDY).astype(np.int64)
+        self._states = None
         # One run in all envs: one [1, B·N] matmul; else per-env weights [B, N].
         self._flat = bool(np.all(runs == runs[0]))
         self._play = self.stack.select(runs[:1] if self._flat else runs)
@@ -247,9 +388,34 @@ class StackGreedyPolicy:
             self._h = self._play.initial_hidden(shape[1])
         with torch.no_grad():
             logits, self._h = self._play.step(xt, self._h)
-        actions = logits.argmax(dim=-1).reshape(b, n).cpu().numpy().astype(np.int64)
+        if self._states is None:
+            actions = logits.argmax(dim=-1).reshape(b, n).cpu().numpy().astype(np.int64)
+        else:
+            probs = torch.softmax(logits.double(), dim=-1).reshape(b, n, -1).cpu().numpy()
+            actions = np.zeros((b, n), dtype=np.int64)
+            ignored = np.zeros(probs.shape)
+            zeros = np.zeros(b)
+            select_actions(
+                probs,
+                zeros,
+                zeros,
+                self._mode,
+                ignored,
+                ignored,
+                active,
+                self._states,
+                actions,
+                ignored,
+            )
         self._last = actions
         return actions
+
+
+def selector_mode(config: ReinforceConfig) -> str:
+    """The Selector mode of a config: its selection, or Algorithm 2 with a sampled score (S1)."""
+    if config.selection == "preference" and config.preference_action == "sample":
+        return "preference-sample"
+    return config.selection
 
 
 class Reinforce:
@@ -362,21 +528,29 @@ class PopulationTrainer:
             lr=[c.lr for c in self.configs],
             alpha=[c.rmsprop_alpha for c in self.configs],
             eps=[c.rmsprop_eps for c in self.configs],
-            max_norm=[c.grad_clip for c in self.configs],
+            max_norm=[math.inf if c.grad_clip is None else c.grad_clip for c in self.configs],
         )
         self.env = BatchedSearchEnv(self.env_configs, seed=self.seeds, stream=TRAIN_STREAM)
         self.selector = Selector(
             self.seeds,
-            [c.selection for c in self.configs],
+            [selector_mode(c) for c in self.configs],
             [c.omega2 for c in self.configs],
             self.n,
             self.n_act,
         )
         self.gamma = np.array([e.gamma for e in self.env_configs])
-        self.curves = {key: np.zeros((self.k, self.episodes)) for key in CURVE_KEYS}
+        self.curves = {
+            key: np.zeros((self.k, self.episodes)) for key in CURVE_KEYS + DIAGNOSTIC_KEYS
+        }
         self.ckpt_at = checkpoint_episodes(self.episodes, c0.checkpoints)
         self.ckpt = {key: [] for key in CURVE_KEYS + ("success",)}
-        self.grad_norm = np.zeros((self.k, self.episodes))
+        self.eval_sample = np.array([c.eval_action == "sample" for c in self.configs])
+        self.behaviour = np.array([c.log_prob == "behaviour" for c in self.configs])
+        self.centred = np.array([c.returns == "centred" for c in self.configs])
+        self.loss_steps = np.array(
+            [self.n if c.loss_norm == "steps_agents" else 1 for c in self.configs]
+        )
+        self.omega2 = np.array([c.omega2 for c in self.configs], dtype=np.float32)
         self.wall_s = 0.0
         # On the CPU: hand BPTT from rollout records; elsewhere: autograd through `sequence`.
         self.fast = self.device.type == "cpu"
@@ -420,7 +594,6 @@ class PopulationTrainer:
             state[f"selector.{name}"] = arr
         for key, v in self.curves.items():
             state[f"curve.{key}"] = v
-        state["curve.grad_norm"] = self.grad_norm
         for key, cols in self.ckpt.items():
             arr = typed_episodes({key: np.zeros((self.k, len(self.ckpt_at)))})[key]
             for c, col in enumerate(cols[:ckpt]):
@@ -467,14 +640,13 @@ class PopulationTrainer:
         )
         for key in self.curves:
             self.curves[key][...] = state[f"curve.{key}"]
-        self.grad_norm[...] = state["curve.grad_norm"]
         for key in self.ckpt:
             self.ckpt[key] = [state[f"checkpoint.{key}"][:, c].copy() for c in range(ckpt)]
         return first, ckpt, wall
 
     def _checkpoint(self, c: int) -> None:
         res = run_episodes(
-            StackGreedyPolicy(self.stack),
+            StackGreedyPolicy(self.stack, self.eval_sample),
             self.env_configs,
             self.seeds,
             CHECKPOINT_STREAM + c,
@@ -492,11 +664,17 @@ class PopulationTrainer:
         # Buffers always span T_max, so a run's update has the same shapes in any population.
         xs = np.zeros((k, t_max, n, obs.shape[2] + n + self.n_act), dtype=np.float32)
         acts = np.zeros((k, t_max, n), dtype=np.int64)
+        lams = (
+            np.zeros((k, t_max, n, self.n_act), dtype=np.float32) if self.behaviour.any() else None
+        )
         rewards = np.zeros((k, t_max))
         probs = np.zeros((k, n, self.n_act))
         reward = np.empty(k)
         last = np.full((k, n), -1, dtype=np.int64)
         h = None if self.fast else self.stack.initial_hidden(n)
+        step_logits = (
+            self.rec["logits"] if self.fast else np.zeros((k, t_max, n, self.n_act), np.float32)
+        )
         done = self.env.done  # a live view
         active = ~done
         t = 0
@@ -508,8 +686,11 @@ class PopulationTrainer:
                 else:
                     logits, h = self.stack.step(torch.from_numpy(xs[:, t]).to(dev), h)
                     probs = torch.softmax(logits, dim=-1).cpu().numpy()
+                    step_logits[:, t] = logits.cpu().numpy()
                 last = self.selector(probs, eps, active)
                 acts[:, t] = last
+                if lams is not None:
+                    lams[:, t] = self.selector.lam
                 self.env.step_into(last, obs, reward)
                 rewards[:, t] = reward
                 np.logical_not(done, out=active)
@@ -517,25 +698,52 @@ class PopulationTrainer:
         lengths = np.asarray(self.env.t, dtype=np.int64).copy()
         returns = np.empty((k, t_max))
         discounted_returns(rewards, lengths, self.gamma, returns)
+        diagnostics = episode_diagnostics(step_logits, returns, lengths)
+        if self.centred.any():
+            centre_returns(returns, lengths, self.centred)
+        behaviour = None
+        if lams is not None:
+            behaviour = (
+                torch.from_numpy(self.behaviour).to(dev),
+                torch.from_numpy(self.omega2).to(dev),
+                torch.from_numpy(lams).to(dev),
+            )
 
         def loss_fn(logits: torch.Tensor) -> torch.Tensor:
             return reinforce_loss(
                 logits,
                 torch.from_numpy(acts).to(dev),
                 torch.from_numpy(returns.astype(np.float32)).to(dev),
-                torch.from_numpy(lengths.astype(np.float32)).to(dev),
+                torch.from_numpy((lengths * self.loss_steps).astype(np.float32)).to(dev),
                 torch.from_numpy(eps.astype(np.float32)).to(dev),
+                behaviour,
             ).sum()
 
         if self.fast:
             self.stack.accumulate_grads(xs, self.rec, lengths, loss_fn)
         else:
             loss_fn(self.stack.sequence(torch.from_numpy(xs).to(dev))).backward()
-        self.grad_norm[:, ep] = self.opt.step().cpu().numpy()
+        try:
+            diagnostics["grad_norm"] = self.opt.step().cpu().numpy()
+        except TrainingDiverged as err:
+            raise self._diverged(err.runs, ep) from None
         wall = time.perf_counter() - t0
         res = episode_summary(self.env, rewards.sum(axis=1), wall)
-        for key in CURVE_KEYS:
+        res.update(diagnostics)
+        for key in self.curves:
             self.curves[key][:, ep] = res[key]
+
+    def _diverged(self, runs: list[int], ep: int) -> TrainingDiverged:
+        """One line: which run, which episode, its last finite norm, where its state is kept."""
+        r = runs[0]
+        finite = self.curves["grad_norm"][r, :ep]
+        last = f"{finite[-1]:.3g}" if ep > 0 else "none (first episode)"
+        kept = f"; its last saved state is kept in {self.partial}" if self.partial else ""
+        return TrainingDiverged(
+            runs,
+            f"run {self.members[r]} diverged at training episode {ep}: its gradient norm is not "
+            f"finite (last finite norm {last}); no update applied{kept}",
+        )
 
     def results(self, specs) -> Iterator:
         """Final protocol per run, then its RunResult (yielded one run at a time)."""
@@ -547,10 +755,9 @@ class PopulationTrainer:
     def _result(self, r: int, spec, checkpoints: dict[str, np.ndarray]):
         start = time.perf_counter()
         env_cfg, cfg = self.env_configs[r], self.configs[r]
-        policy = StackGreedyPolicy(self.stack.select([r]))
+        policy = StackGreedyPolicy(self.stack.select([r]), self.eval_sample[r : r + 1])
         final, trajectory = final_protocol(policy, env_cfg, self.seeds[r], cfg.final_episodes)
-        curves = {key: v[r] for key, v in self.curves.items()}
-        curves["grad_norm"] = self.grad_norm[r].copy()
+        curves = {key: v[r].copy() for key, v in self.curves.items()}
         ckpt = {key: v[r] for key, v in checkpoints.items()}
         ckpt["episode"] = self.ckpt_at.copy()
         # A population's training time is shared evenly between its runs.

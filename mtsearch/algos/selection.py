@@ -13,14 +13,28 @@ from mtsearch import rng
 from mtsearch.validation import check_choice, check_real, fail
 
 SELECTIONS = ("preference", "sample", "greedy")
-PREFERENCE, SAMPLE, GREEDY = 0, 1, 2
+# Selector modes: the selections, and Algorithm 2 with a sampled (S1) instead of an argmax score.
+MODES = (*SELECTIONS, "preference-sample")
+PREFERENCE, SAMPLE, GREEDY, PREFERENCE_SAMPLE = 0, 1, 2, 3
 # Stream index of a run's selection RNG: key (seed, SELECTION_STREAM), never used by an env.
 SELECTION_STREAM = 0x5E1EC7
 
 
 def selection_code(name: str) -> int:
-    check_choice("selection", "selection", name, SELECTIONS)
-    return SELECTIONS.index(name)
+    check_choice("selection", "selection", name, MODES)
+    return MODES.index(name)
+
+
+@njit(cache=True)
+def _sample(weights, total, u):
+    """Index drawn with probability weights[a] / total, from u ~ U[0, 1)."""
+    acc = 0.0
+    target = u * total
+    for a in range(weights.shape[0]):
+        acc += weights[a]
+        if target < acc:
+            return a
+    return weights.shape[0] - 1
 
 
 @njit(cache=True)
@@ -33,11 +47,12 @@ def _argmax(v):
 
 
 @njit(cache=True)
-def select_actions(h, eps, omega2, mode, alpha, beta, active, states, actions):
+def select_actions(h, eps, omega2, mode, alpha, beta, active, states, actions, lam_out):
     """Fill actions [B, N] from preferences h [B, N, A]; rows with active[b] False are skipped.
 
-    eps, omega2 [B] and mode [B] (PREFERENCE / SAMPLE / GREEDY) are per env row; alpha and
-    beta [B, N, A] are the Beta parameters of the preference rows, updated in place.
+    eps, omega2 [B] and mode [B] (PREFERENCE / SAMPLE / GREEDY / PREFERENCE_SAMPLE) are per
+    env row; alpha and beta [B, N, A] are the Beta parameters of the preference rows, updated
+    in place; lam_out [B, N, A] gets the preference rows' λ_t (for an on-policy log-prob).
     """
     n_env, n_agents, n_act = h.shape
     p = np.empty(n_act)
@@ -50,26 +65,24 @@ def select_actions(h, eps, omega2, mode, alpha, beta, active, states, actions):
         for i in range(n_agents):
             for a in range(n_act):
                 p[a] = (1.0 - e) * h[b, i, a] + e / n_act  # Algorithm 2 step 3
-            if mode[b] == PREFERENCE:
+            if mode[b] == PREFERENCE or mode[b] == PREFERENCE_SAMPLE:
+                total = 0.0
                 for a in range(n_act):
                     lam = rng.beta(states[b], alpha[b, i, a], beta[b, i, a])  # λ_t ~ Beta(α, β)
                     eta = rng.uniform(states[b])  # η_t ~ U(0, 1)
                     score[a] = w * p[a] + (1.0 - w) * lam  # Eq. 21
+                    total += score[a]
+                    lam_out[b, i, a] = lam
                     if eta < lam:
                         alpha[b, i, a] += 1.0
                     else:
                         beta[b, i, a] += 1.0
-                actions[b, i] = _argmax(p) if e == 0.0 else _argmax(score)
+                if mode[b] == PREFERENCE_SAMPLE:
+                    actions[b, i] = _sample(score, total, rng.uniform(states[b]))
+                else:
+                    actions[b, i] = _argmax(p) if e == 0.0 else _argmax(score)
             elif mode[b] == SAMPLE:
-                u = rng.uniform(states[b])
-                acc = 0.0
-                chosen = n_act - 1
-                for a in range(n_act):
-                    acc += p[a]
-                    if u < acc:
-                        chosen = a
-                        break
-                actions[b, i] = chosen
+                actions[b, i] = _sample(p, 1.0, rng.uniform(states[b]))
             else:
                 actions[b, i] = _argmax(p)
 
@@ -89,6 +102,7 @@ class Selector:
         self.alpha = np.ones((len(seeds), n_agents, n_actions))
         self.beta = np.ones((len(seeds), n_agents, n_actions))
         self.actions = np.zeros((len(seeds), n_agents), dtype=np.int64)
+        self.lam = np.zeros((len(seeds), n_agents, n_actions))
 
     def reset(self) -> None:
         """α = β = 1 at each episode start (paper §4.2)."""
@@ -120,6 +134,7 @@ class Selector:
             np.asarray(active, dtype=np.bool_),
             self.states,
             self.actions,
+            self.lam,
         )
         return self.actions
 

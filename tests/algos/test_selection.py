@@ -32,6 +32,7 @@ def _run(h, eps, omega2, mode, steps=1, seed=3, alpha=None, beta=None):
             np.ones(b, dtype=np.bool_),
             states,
             out,
+            np.zeros((b, n, a)),
         )
         chosen.append(out.copy())
     return np.array(chosen), alpha, beta
