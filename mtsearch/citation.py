@@ -1,67 +1,100 @@
-"""Validate CITATION.cff against the parts of the CFF 1.2.0 schema this project relies on.
+"""Validate CITATION.cff against the CFF 1.2.0 JSON schema (kept in the package: CI is offline).
 
-`python -m mtsearch.citation CITATION.cff` exits 1 with one message per problem.
+`python -m mtsearch.citation CITATION.cff` exits 2 with one line per problem, each naming the
+field.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import re
 import sys
+from importlib import resources
 from pathlib import Path
+from typing import Any
 
+import jsonschema
 import yaml
+from jsonschema.exceptions import ValidationError
 
-_REQUIRED = ("cff-version", "message", "title", "authors")
-_REFERENCE_REQUIRED = ("type", "title", "authors")
-_REFERENCE_TYPES = {"article", "software", "book", "conference-paper", "report", "thesis"}
+SCHEMA = "cff-1.2.0.schema.json"  # see mtsearch/data/README.md for its source and licence
 
 
-def _check_authors(where: str, authors: object) -> list[str]:
-    if not isinstance(authors, list) or not authors:
-        return [f"{where}.authors: must be a non-empty list"]
-    problems = []
-    for k, a in enumerate(authors):
-        if not isinstance(a, dict) or not ({"family-names", "name"} & set(a)):
-            problems.append(f"{where}.authors[{k}]: needs family-names (a person) or name")
-    return problems
+class _Loader(yaml.SafeLoader):
+    """YAML with dates left as text: the schema checks date strings (its note to tools says to
+    cast YAML dates to strings), and 2026-12-1 must not pass as 2026-12-01."""
+
+
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:timestamp"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+
+
+def load(path: str | Path) -> Any:
+    return yaml.load(Path(path).read_text(encoding="utf-8"), Loader=_Loader)
+
+
+@functools.cache
+def schema() -> dict[str, Any]:
+    return json.loads(resources.files("mtsearch").joinpath("data", SCHEMA).read_text("utf-8"))
 
 
 def validate(data: object) -> list[str]:
-    """Problems found in parsed CITATION.cff data; empty when valid."""
-    if not isinstance(data, dict):
-        return ["top level: must be a mapping"]
-    problems = [f"{key}: required" for key in _REQUIRED if key not in data]
-    if data.get("cff-version") != "1.2.0":
-        problems.append(f"cff-version: {data.get('cff-version')!r}, expected '1.2.0'")
-    if "date-released" in data and not re.fullmatch(
-        r"\d{4}-\d{2}-\d{2}", str(data["date-released"])
-    ):
-        problems.append("date-released: must be YYYY-MM-DD")
-    problems += _check_authors("root", data.get("authors"))
-    ref = data.get("preferred-citation")
-    if ref is not None:
-        if not isinstance(ref, dict):
-            return problems + ["preferred-citation: must be a mapping"]
-        problems += [
-            f"preferred-citation.{k}: required" for k in _REFERENCE_REQUIRED if k not in ref
-        ]
-        if ref.get("type") not in _REFERENCE_TYPES:
-            problems.append(f"preferred-citation.type: {ref.get('type')!r} is not a CFF type")
-        problems += _check_authors("preferred-citation", ref.get("authors"))
-    return problems
+    """One 'field: problem' line per schema violation of parsed CITATION.cff; empty if valid."""
+    validator = jsonschema.Draft7Validator(
+        schema(), format_checker=jsonschema.Draft7Validator.FORMAT_CHECKER
+    )
+    lines: dict[str, str] = {}
+    for error in validator.iter_errors(data):
+        field, message = _problem(_closest(error))
+        lines.setdefault(field, message)  # format and pattern both fail a bad date: say it once
+    return [f"{field}: {message}" for field, message in sorted(lines.items())]
+
+
+def _closest(error: ValidationError) -> ValidationError:
+    """For anyOf/oneOf (an author is a person or an entity): the branch with the fewest
+    errors is the one meant, and its error says what to fix."""
+    while error.context:
+        branches: dict[Any, list[ValidationError]] = {}
+        for e in error.context:
+            branches.setdefault(e.relative_schema_path[0], []).append(e)
+        error = min(branches.values(), key=len)[0]
+    return error
+
+
+def _problem(error: ValidationError) -> tuple[str, str]:
+    path = list(error.absolute_path)
+    message = error.message
+    if error.validator == "required":
+        path.append(re.match(r"'(.*)' is a required property", message).group(1))
+        message = "required"
+    elif error.validator == "additionalProperties":
+        path.append(", ".join(sorted(set(error.instance) - set(error.schema["properties"]))))
+        message = "not a CFF 1.2.0 key"
+    elif isinstance(error.schema, dict) and error.schema.get("examples"):
+        message += f" (e.g. {error.schema['examples'][0]!r})"
+    return _field(path), message
+
+
+def _field(path: list[Any]) -> str:
+    text = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
+    return text or "top level"
 
 
 def main(argv: list[str] | None = None) -> int:
     path = Path((argv if argv is not None else sys.argv[1:] or ["CITATION.cff"])[0])
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = load(path)
     except (OSError, yaml.YAMLError) as exc:
-        print(f"{path}: cannot be read as YAML: {exc}", file=sys.stderr)
-        return 1
+        reason = " ".join(str(exc).split())
+        print(f"{path}: cannot be read as YAML: {reason}", file=sys.stderr)
+        return 2
     problems = validate(data)
     for p in problems:
         print(f"{path}: {p}", file=sys.stderr)
-    return 1 if problems else 0
+    return 2 if problems else 0
 
 
 if __name__ == "__main__":
