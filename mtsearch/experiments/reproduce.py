@@ -13,13 +13,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mtsearch.experiments import sensitivity
+from mtsearch.experiments import readings_study, sensitivity
 from mtsearch.experiments.executor import check_scheduler, run_specs, scheduler_address
 from mtsearch.experiments.grids import (
     MODEL_NOTEBOOKS,
     MODEL_SECTIONS,
     NOTEBOOKS,
     PROFILES,
+    READINGS_SECTION,
     RUNNABLE,
     SECTIONS,
     SENSITIVITY,
@@ -37,6 +38,8 @@ from mtsearch.paper import REPO_ROOT
 from mtsearch.runs import RunStore
 
 NOTEBOOK_DIR = REPO_ROOT / "notebooks"
+# The two-stage studies of Table 3 under other readings, by section id.
+STUDIES = {SENSITIVITY: sensitivity.STUDY, READINGS_SECTION: readings_study.STUDY}
 
 
 def _positive_int(text: str) -> int:
@@ -230,8 +233,10 @@ def main(args: argparse.Namespace) -> int:
     address = scheduler_address(args.scheduler)
     paper_sections = [s for s in sections if s in SECTIONS]
     planned = of_algos(profile_specs(profile, paper_sections, args.seeds), args.algos)
-    if SENSITIVITY in sections:
-        planned = unique_specs([*planned, *sensitivity.planned_specs(profile, store, args.seeds)])
+    for sec, study in STUDIES.items():
+        if sec in sections:
+            more = sensitivity.planned_specs(profile, store, args.seeds, study)
+            planned = unique_specs([*planned, *more])
     missing = [s for s in planned if not store.has(s)]
     counted = {s.key for s in missing}
     total = sum(int(s.algo_config.get("episodes", 1)) for s in missing)
@@ -260,7 +265,7 @@ def main(args: argparse.Namespace) -> int:
             base = read_timings(timings_path).get(sec, {})
             t0 = time.perf_counter()
             clock = _TrainClock(timings_path, sec, base.get("train_s", 0.0), t0, bar.update)
-            if sec == SENSITIVITY:
+            if sec in STUDIES:
 
                 def grow(stage_b):
                     # Stage (b) is known only once stage (a) is stored: extend the bar then.
@@ -278,8 +283,9 @@ def main(args: argparse.Namespace) -> int:
                     clock.progress,
                     args.seeds,
                     on_selected=grow,
+                    study=STUDIES[sec],
                 )
-                specs = sensitivity.planned_specs(profile, store, args.seeds)
+                specs = sensitivity.planned_specs(profile, store, args.seeds, STUDIES[sec])
             else:
                 specs = unique_specs(
                     s for c in section_cells(sec, profile, args.seeds) for s in c.specs

@@ -51,12 +51,14 @@ STAGES = ("screen", "full")
 
 @dataclass(frozen=True)
 class Reading:
-    """One alternative reading of the SPEC: config-field overrides of the Table 3 runs."""
+    """One alternative reading of the SPEC: config-field overrides of the Table 3 runs; with
+    `reference` set, the overrides apply to that heuristic's Table 5 runs instead."""
 
     name: str
     flips: str  # which SPEC reading it replaces, in one line
     env: dict[str, Any] = field(default_factory=dict)  # EnvConfig overrides
     algo: dict[str, Any] = field(default_factory=dict)  # ReinforceConfig overrides
+    reference: str | None = None  # a heuristic of Table 5 ("random"), scored beside, not ranked
 
 
 READINGS = (
@@ -107,29 +109,67 @@ def full_budget(profile: Profile) -> Budget:
     return Budget(profile.episodes, profile.n_seeds("5.2.1"))
 
 
-def reading(name: str) -> Reading:
+@dataclass(frozen=True)
+class Study:
+    """A two-stage study of Table 3 under alternative readings: its section, its readings."""
+
+    section: str
+    readings: tuple[Reading, ...]
+    # The stage (b) readings from stage (a)'s cell records (as `_records` builds them).
+    select: Callable[[Sequence[Mapping[str, Any]]], tuple[str, ...]]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(r.name for r in self.readings)
+
+    @property
+    def ranked(self) -> tuple[str, ...]:
+        """The readings that compete for the full budget (references are only scored)."""
+        return tuple(r.name for r in self.readings if r.reference is None)
+
+
+def _select_largest_shifts(records: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
+    return select_top(shifts(records, "screen"))
+
+
+STUDY = Study(SECTION, READINGS, _select_largest_shifts)
+
+
+def reading(name: str, study: Study = STUDY) -> Reading:
     if name == DEFAULT:
         return Reading(DEFAULT, "SPEC §1-3 as written")
-    for r in READINGS:
+    for r in study.readings:
         if r.name == name:
             return r
-    allowed = ", ".join((DEFAULT, *READING_NAMES))
-    raise ValueError(f"sensitivity.reading = {name!r} is invalid: allowed {allowed}")
+    allowed = ", ".join((DEFAULT, *study.names))
+    raise ValueError(f"{study.section}.reading = {name!r} is invalid: allowed {allowed}")
 
 
-def _budget(profile: Profile, stage: str, seeds: int | None) -> Budget:
+def _budget(profile: Profile, stage: str, seeds: int | None, study: Study = STUDY) -> Budget:
     if seeds is not None:
-        check_int("sensitivity", "seeds", seeds, 1, 1000)
+        check_int(study.section, "seeds", seeds, 1, 1000)
     b = SCREEN_BUDGET[profile.name] if stage == "screen" else full_budget(profile)
     return Budget(b.episodes, b.seeds if seeds is None else seeds)
 
 
-def reading_cell(profile: Profile, name: str, stage: str, seeds: int | None = None) -> Cell:
+def reading_cell(
+    profile: Profile, name: str, stage: str, seeds: int | None = None, study: Study = STUDY
+) -> Cell:
     """The Table 3 runs of one stage under one reading (the default reading: name 'default')."""
     if stage not in STAGES:
-        raise ValueError(f"sensitivity.stage = {stage!r} is invalid: allowed {', '.join(STAGES)}")
-    r = reading(name)
-    b = _budget(profile, stage, seeds)
+        allowed = ", ".join(STAGES)
+        raise ValueError(f"{study.section}.stage = {stage!r} is invalid: allowed {allowed}")
+    r = reading(name, study)
+    b = _budget(profile, stage, seeds, study)
+    if r.reference is not None:
+        where = {**TABLE3, "algo": r.reference}
+        del where["omega2"]
+        base = find_cell(section_cells("5.4", profile, b.seeds), where)
+        specs = tuple(
+            RunSpec(s.algo, dataclasses.replace(s.env, **r.env), s.algo_config, s.seed)
+            for s in base.specs
+        )
+        return Cell(study.section, {**where, "reading": name, "stage": stage}, specs, True)
     base = find_cell(section_cells("5.2.1", profile, b.seeds), TABLE3)
     specs = []
     for s in base.specs:
@@ -137,17 +177,20 @@ def reading_cell(profile: Profile, name: str, stage: str, seeds: int | None = No
         # Validate here, so a bad override fails when the grid is built, not in a worker.
         get_algorithm(REINFORCE).config_cls.from_dict(dict(algo_config))
         specs.append(RunSpec(s.algo, dataclasses.replace(s.env, **r.env), algo_config, s.seed))
-    return Cell(SECTION, {**TABLE3, "reading": name, "stage": stage}, tuple(specs))
+    return Cell(study.section, {**TABLE3, "reading": name, "stage": stage}, tuple(specs))
 
 
-def screening_cells(profile: Profile, seeds: int | None = None) -> list[Cell]:
+def screening_cells(profile: Profile, seeds: int | None = None, study: Study = STUDY) -> list[Cell]:
     """Stage (a): the default reading and every alternative, at the screening budget."""
-    return [reading_cell(profile, n, "screen", seeds) for n in (DEFAULT, *READING_NAMES)]
+    names = (DEFAULT, *study.names)
+    return [reading_cell(profile, n, "screen", seeds, study) for n in names]
 
 
-def full_cells(profile: Profile, selected: Sequence[str], seeds: int | None = None) -> list[Cell]:
+def full_cells(
+    profile: Profile, selected: Sequence[str], seeds: int | None = None, study: Study = STUDY
+) -> list[Cell]:
     """Stage (b): the default reading (the Table 3 runs) and the selected alternatives."""
-    return [reading_cell(profile, n, "full", seeds) for n in (DEFAULT, *selected)]
+    return [reading_cell(profile, n, "full", seeds, study) for n in (DEFAULT, *selected)]
 
 
 # --- scoring and selection ---------------------------------------------------------------
@@ -218,7 +261,7 @@ def _records(cells: Sequence[Cell], store: RunStore) -> list[dict[str, Any]]:
                 "where": c.where,
                 "seeds": list(c.seeds),
                 "runs": [s.name for s in c.specs],
-                "reference": False,
+                "reference": c.reference,
                 "paper": summarize_runs(runs, "paper"),
                 "final": summarize_runs(runs, "final"),
             }
@@ -227,21 +270,23 @@ def _records(cells: Sequence[Cell], store: RunStore) -> list[dict[str, Any]]:
 
 
 def select_from_store(
-    profile: Profile, store: RunStore, seeds: int | None = None
+    profile: Profile, store: RunStore, seeds: int | None = None, study: Study = STUDY
 ) -> tuple[str, ...] | None:
     """Stage (b)'s readings from the stored stage (a) runs; None while any of them is missing."""
-    cells = screening_cells(profile, seeds)
+    cells = screening_cells(profile, seeds, study)
     if not all(store.has(s) for c in cells for s in c.specs):
         return None
-    return select_top(shifts(_records(cells, store), "screen"))
+    return study.select(_records(cells, store))
 
 
-def planned_specs(profile: Profile, store: RunStore, seeds: int | None = None) -> list[RunSpec]:
+def planned_specs(
+    profile: Profile, store: RunStore, seeds: int | None = None, study: Study = STUDY
+) -> list[RunSpec]:
     """Every run the section needs as far as it is known now (stage (b) once (a) is stored)."""
-    specs = [s for c in screening_cells(profile, seeds) for s in c.specs]
-    selected = select_from_store(profile, store, seeds)
+    specs = [s for c in screening_cells(profile, seeds, study) for s in c.specs]
+    selected = select_from_store(profile, store, seeds, study)
     if selected is not None:
-        specs += [s for c in full_cells(profile, selected, seeds) for s in c.specs]
+        specs += [s for c in full_cells(profile, selected, seeds, study) for s in c.specs]
     return unique_specs(specs)
 
 
@@ -255,14 +300,15 @@ def train_sensitivity(
     seeds: int | None = None,
     on_selected: Callable[[list[RunSpec]], None] | None = None,
     trainer: Trainer = train_population,
+    study: Study = STUDY,
 ) -> tuple[tuple[str, ...], list[RunSpec]]:
     """Train stage (a), select from the store, train stage (b); returns (selected, trained).
 
     `on_selected` sees stage (b)'s specs before they train (e.g. to extend a progress bar)."""
-    screen = [s for c in screening_cells(profile, seeds) for s in c.specs]
+    screen = [s for c in screening_cells(profile, seeds, study) for s in c.specs]
     trained = run_specs(screen, store, workers, scheduler, device, progress, trainer)
-    selected = select_from_store(profile, store, seeds)
-    full = unique_specs(s for c in full_cells(profile, selected, seeds) for s in c.specs)
+    selected = select_from_store(profile, store, seeds, study)
+    full = unique_specs(s for c in full_cells(profile, selected, seeds, study) for s in c.specs)
     if on_selected is not None:
         on_selected(full)
     trained += run_specs(full, store, workers, scheduler, device, progress, trainer)

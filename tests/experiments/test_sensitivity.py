@@ -68,7 +68,7 @@ def test_quick_budgets_and_bad_values():
         sens.reading_cell(QUICK, "default", "middle")
     with pytest.raises(ValueError, match="seeds"):
         sens.screening_cells(QUICK, seeds=0)
-    assert sections_of("all")[-1] == "sensitivity"
+    assert "sensitivity" in sections_of("all")
     assert sections_of("sensitivity") == ("sensitivity",)
 
 

@@ -1,0 +1,310 @@
+"""Improved REINFORCE under the readings SPEC §2.1 leaves open (S1-S6), pre-registered in
+docs/readings_study.md: a screen of every reading on the Table 3 configuration, scored by its
+distance to the paper's row, then the three nearest at the full budget, judged by SPEC §6's
+band. The two stages and the run store are those of the sensitivity study (`sensitivity`).
+
+Outputs: <results_dir>/readings/metrics.json.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mtsearch.experiments.executor import Trainer, train_population
+from mtsearch.experiments.grids import READINGS_SECTION, get_profile
+from mtsearch.experiments.sensitivity import (
+    DEFAULT,
+    SCREEN_METRICS,
+    Reading,
+    Study,
+    _band_checks,
+    _budget,
+    _per_seed,
+    _records,
+    _stat,
+    full_cells,
+    reading,
+    screening_cells,
+    train_sensitivity,
+)
+from mtsearch.paper import load_paper
+from mtsearch.runs import RunStore
+from mtsearch.version import code_version
+
+N_SELECTED = 3
+FULL_METRICS = ("succ", "avg_tgt", "rate_tgt", "avg_rew", "J_star")
+_FRAMEWORK = {
+    "preference_action": "sample",
+    "log_prob": "behaviour",
+    "eval_action": "sample",
+    "eps_schedule": "decay",
+    "loss_norm": "steps_agents",
+    "grad_clip": None,
+}
+READINGS = (
+    Reading(
+        "s1-logp",
+        "S1: a sampled from the normalised Eq. 21 score instead of its argmax; loss on log p",
+        algo={"preference_action": "sample"},
+    ),
+    Reading(
+        "s1-onpolicy",
+        "S1: a sampled from the normalised Eq. 21 score; loss on log q of that score",
+        algo={"preference_action": "sample", "log_prob": "behaviour"},
+    ),
+    Reading(
+        "s2-eval-sample",
+        "S2: the protocols sample a ~ p at ε = 0 instead of playing argmax p",
+        algo={"eval_action": "sample"},
+    ),
+    Reading(
+        "s3-decay",
+        "S3: ε = max(0.02, 0.5 − 0.00064·episode) instead of linear 0.5 → 0",
+        algo={"eps_schedule": "decay"},
+    ),
+    Reading(
+        "s4-framework-scale",
+        "S4: Eq. 19 divided by T·N_R instead of T, and no gradient clipping",
+        algo={"loss_norm": "steps_agents", "grad_clip": None},
+    ),
+    Reading(
+        "s5-centred",
+        "S5: G_t centred on the episode's mean (a baseline the paper does not name)",
+        algo={"returns": "centred"},
+    ),
+    Reading("s6-once", "S6: r_p once per contact with the edge", env={"boundary": "once"}),
+    Reading(
+        "s6-reflect",
+        "S6: the heading reflected at the edge (the move clipped, r_p paid)",
+        env={"boundary": "reflect"},
+    ),
+    Reading("framework", "the public framework's S1 (on-policy), S2, S3 and S4", algo=_FRAMEWORK),
+    Reading("random-clip", "reference: the random walk, SPEC's boundary", reference="random"),
+    Reading(
+        "random-once",
+        "reference: the random walk, r_p once per contact",
+        env={"boundary": "once"},
+        reference="random",
+    ),
+    Reading(
+        "random-reflect",
+        "reference: the random walk, heading reflected at the edge",
+        env={"boundary": "reflect"},
+        reference="random",
+    ),
+)
+
+
+def _paper_row():
+    return load_paper().tables["table3"].row({"omega2": 0.95})
+
+
+def distance(record: Mapping[str, Any]) -> float | None:
+    """The plan's score D = max(|succ − paper| / 100, |avg_tgt − paper| / N_T) of one cell
+    record (paper protocol, mean over seeds); None without values."""
+    row = _paper_row()
+    n_targets = float(record["where"]["n_targets"])
+    scale = {"succ": 100.0, "avg_tgt": n_targets}
+    parts = []
+    for metric in SCREEN_METRICS:
+        values = _per_seed(_stat(record, metric))
+        if not values:
+            return None
+        parts.append(abs(float(np.mean(values)) - row.values[metric]) / scale[metric])
+    return max(parts)
+
+
+def scores(records: Sequence[Mapping[str, Any]], stage: str) -> list[dict[str, Any]]:
+    """D of every cell of `stage`, in the plan's order (default first, references last)."""
+    out = []
+    for rec in records:
+        where = rec["where"]
+        if where.get("stage") != stage:
+            continue
+        d = distance(rec)
+        means = {m: _mean(rec, m) for m in FULL_METRICS}
+        name = where["reading"]
+        out.append({"reading": name, "score": d, "reference": rec["reference"], **means})
+    return out
+
+
+def _mean(record: Mapping[str, Any], metric: str) -> float | None:
+    stat = _stat(record, metric)
+    mean = None if stat is None else stat.get("mean")
+    return float(mean) if mean is not None and math.isfinite(mean) else None
+
+
+def select_nearest(records: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
+    """The N_SELECTED ranked readings nearest the paper's row; ties to the earlier reading."""
+    names = STUDY.ranked
+    scored = [
+        s for s in scores(records, "screen") if s["reading"] in names and s["score"] is not None
+    ]
+    order = sorted(scored, key=lambda s: (s["score"], names.index(s["reading"])))
+    return tuple(s["reading"] for s in order[:N_SELECTED])
+
+
+STUDY = Study(READINGS_SECTION, READINGS, select_nearest)
+
+
+def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, Any]:
+    """metrics.json of the study from the stored runs (stage (b) left empty until stored)."""
+    screen = _records(screening_cells(profile, seeds, STUDY), store)
+    selected = select_nearest(screen)
+    full_c = full_cells(profile, selected, seeds, STUDY)
+    have_full = all(store.has(s) for c in full_c for s in c.specs)
+    full = _records(full_c, store) if have_full else []
+    sb, fb = _budget(profile, "screen", seeds), _budget(profile, "full", seeds)
+    band = _band_checks(full)
+    reached = sorted(
+        {
+            b["reading"]
+            for b in band
+            if b["reading"] != DEFAULT
+            and all(c["verdict"] == "reproduced" for c in band if c["reading"] == b["reading"])
+        }
+    )
+    return {
+        "section": READINGS_SECTION,
+        "profile": profile.name,
+        "code_version": code_version(),
+        "budget": {
+            "screen": {"episodes": sb.episodes, "seeds": sb.seeds, "max_steps": profile.max_steps},
+            "full": {"episodes": fb.episodes, "seeds": fb.seeds, "max_steps": profile.max_steps},
+        },
+        "readings": [dataclasses.asdict(reading(n, STUDY)) for n in (DEFAULT, *STUDY.names)],
+        "cells": screen + full,
+        "screen": scores(screen, "screen"),
+        "selected": list(selected),
+        "full": scores(full, "full"),
+        "table3_band": band,
+        "reached": reached,
+    }
+
+
+@dataclasses.dataclass
+class ReadingsResult:
+    profile: str
+    results_dir: Path
+    data: dict[str, Any]
+    train_s: float = 0.0
+
+    @property
+    def out_dir(self) -> Path:
+        return self.results_dir / READINGS_SECTION
+
+
+def run_readings(
+    profile: str = "quick",
+    results_dir: str | Path | None = None,
+    seeds: int | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    device: str = "cpu",
+    progress: Callable[[int], None] | None = None,
+    trainer: Trainer = train_population,
+) -> ReadingsResult:
+    """Train what the store lacks for both stages, then write readings/metrics.json."""
+    from mtsearch.experiments.section import default_results_dir, write_json
+
+    prof = get_profile(profile)
+    results_dir = Path(results_dir) if results_dir is not None else default_results_dir(profile)
+    store = RunStore(results_dir / "runs")
+    start = time.perf_counter()
+    train_sensitivity(
+        prof, store, workers, scheduler, device, progress, seeds, trainer=trainer, study=STUDY
+    )
+    data = build_data(prof, store, seeds)
+    res = ReadingsResult(profile, results_dir, data, time.perf_counter() - start)
+    write_json(res.out_dir / "metrics.json", data)
+    return res
+
+
+def load_readings(results_dir: str | Path, profile: str) -> dict[str, Any] | None:
+    path = Path(results_dir) / READINGS_SECTION / "metrics.json"
+    if not path.exists():
+        return None
+    data = json.loads(path.read_text())
+    return data if data.get("profile") == profile else None
+
+
+# --- markdown ------------------------------------------------------------------------------
+
+DIGITS = {"succ": 1, "rate_tgt": 1, "avg_tgt": 2, "avg_rew": 0, "J_star": 2}
+
+
+def _cell(v: float | None, metric: str) -> str:
+    return "—" if v is None else f"{v:.{DIGITS[metric]}f}"
+
+
+def _score_table(rows: Sequence[Mapping[str, Any]], flips: Mapping[str, str]) -> str:
+    header = ["reading", "what it changes", *FULL_METRICS, "D"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        d = "—" if r["score"] is None else f"{r['score']:.3f}"
+        cols = [_cell(r.get(m), m) for m in FULL_METRICS]
+        lines.append("| " + " | ".join([r["reading"], flips[r["reading"]], *cols, d]) + " |")
+    return "\n".join(lines)
+
+
+def readings_summary(data: Mapping[str, Any] | None) -> str:
+    """One line for the report's summary: did any reading reach Table 3's headline row?"""
+    if data is None:
+        return "Readings study: not run under this profile; cannot be judged."
+    if not data["full"]:
+        return "Readings study: the full-budget stage is not stored yet; cannot be judged."
+    reached = data.get("reached", [])
+    if reached:
+        return (
+            "Readings study: Table 3's ω₂ = 0.95 row is reached under "
+            + ", ".join(reached)
+            + " (selected after seeing the paper's numbers)."
+        )
+    return (
+        "Readings study: no reading of SPEC §2.1, alone or as the framework bundle, reaches "
+        "Table 3's ω₂ = 0.95 row at the full budget."
+    )
+
+
+def readings_markdown(data: Mapping[str, Any] | None) -> str:
+    """The report section's tables: the screen, the selection, the full budget, the band."""
+    if data is None:
+        return "No readings-study runs under this profile.\n"
+    flips = {r["name"]: r["flips"] for r in data["readings"]}
+    row = _paper_row()
+    sb, fb = data["budget"]["screen"], data["budget"]["full"]
+    paper = ", ".join(f"{m} {row.values[m]:g}" for m in ("succ", "avg_tgt", "avg_rew"))
+    parts = [
+        f"Table 3 configuration (distributed, 3 × 15, ω₂ = 0.95), paper protocol, mean over "
+        f"seeds. The paper's row: {paper}. D = max(|succ − paper| / 100, |avg_tgt − paper| / "
+        "N_T), the pre-registered score (docs/readings_study.md); random-walk rows are "
+        "references, not ranked.",
+        f"**Screen** ({sb['episodes']} episodes × {sb['seeds']} seeds per reading)",
+        _score_table(data["screen"], flips) if data["screen"] else "No screening runs stored.",
+    ]
+    if data["selected"]:
+        parts.append(
+            "Selected for the full budget (smallest D): "
+            + ", ".join(f"**{s}**" for s in data["selected"])
+            + "."
+        )
+    parts.append(f"**Full budget** ({fb['episodes']} episodes × {fb['seeds']} seeds)")
+    if data["full"]:
+        parts.append(_score_table(data["full"], flips))
+        lines = ["| reading | metric | Table 3 ω₂ = 0.95 under it | detail |", "|---|---|---|---|"]
+        lines += [
+            f"| {b['reading']} | {b['metric']} | {b['verdict']} | {b['detail']} |"
+            for b in data["table3_band"]
+        ]
+        parts += ["Is the paper's row inside SPEC §6's band under each reading?", "\n".join(lines)]
+    else:
+        parts.append("The full-budget runs are not stored yet.")
+    return "\n\n".join(parts) + "\n"
