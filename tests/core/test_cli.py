@@ -1,4 +1,6 @@
+import csv
 import dataclasses
+import io
 import json
 import os
 import re
@@ -62,12 +64,12 @@ def test_train_stores_one_run_per_seed_and_prints_the_table(tmp_path, capsys, fa
     assert len(list(tmp_path.glob("fake-*.json"))) == 3
     assert fake.trained and len(fake.trained) == 1 and len(fake.trained[0]) == 3  # one population
     assert "saved fake-" in out + err and "15/15" in err  # the bar counts all episodes
-    paper = next(ln for ln in out.splitlines() if ln.startswith("fake ") and " paper " in ln)
+    assert "\nfake (3x4, distributed): 3 runs, 1 config\n" in out
+    paper = next(ln for ln in out.splitlines() if ln.startswith("- "))
     # fake seed s finds (s + e) % 5 targets in episode e: one success in five episodes per seed
-    assert paper.split()[:5] == ["fake", "3x4", "distributed", "0,1,2", "paper"]
-    assert paper.split()[5] == "20.00"
+    assert paper.split()[:4] == ["-", "0-2", "paper", "20.00"]
     # avg_tgt: every seed's 5 episodes find 0..4 targets once each -> 2.00
-    assert paper.split()[6] == "2.00"
+    assert paper.split()[4] == "2.00"
 
 
 def test_train_skips_stored_runs(tmp_path, capsys, fake):
@@ -163,14 +165,14 @@ def test_show_prints_a_folder_grouped_by_config_and_a_single_file(tmp_path, caps
     )
     code, out, _ = run_main(["show", str(tmp_path)], capsys)
     assert code == 0
-    lines = out.splitlines()
-    assert lines[0].split()[:3] == ["config", "seeds", "protocol"] and "J*" in lines[0]
-    assert len(lines) == 1 + 2 * 2  # two configs x (paper, final)
+    lines = out.split("\n\n")[0].splitlines()
+    assert lines[1].split()[:3] == ["config", "seeds", "protocol"] and "J*" in lines[1]
+    assert len(lines) == 2 + 2 * 2  # title, header, two configs x (paper, final)
     assert any("omega2=0.8" in line and " 0 " in line for line in lines)
-    assert any("omega2=0.95" in line and "0,1" in line for line in lines)
+    assert any("omega2=0.95" in line and "0-1" in line for line in lines)
     path = next(tmp_path.glob("*.json"))
     code, out, _ = run_main(["show", str(path.with_suffix(""))], capsys)
-    assert code == 0 and len(out.splitlines()) == 3
+    assert code == 0 and len(out.split("\n\n")[0].splitlines()) == 4
 
 
 def test_show_errors(tmp_path, capsys, fake):
@@ -246,7 +248,8 @@ def test_real_training_end_to_end_then_skip(tmp_path):
         assert len(r.curves["reward"]) == 4 and r.weights
     second = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert second.returncode == 0 and second.stdout.count("skip reinforce-ap-") == 2
-    assert "3x3 distributed  0,1    paper" in second.stdout
+    assert "reinforce-ap (3x3, distributed): 2 runs, 1 config" in second.stdout
+    assert re.search(r"^-\s+0-1\s+paper\s", second.stdout, re.M)
     # two worker processes (the pipeline's executor) give the same runs, names and numbers
     argv[argv.index("--runs-dir") + 1] = str(tmp_path / "pool")
     pool = subprocess.run(argv + ["--workers", "2"], cwd=ROOT, capture_output=True, text=True)
@@ -497,3 +500,92 @@ def test_help_lists_choices_the_configs_check(capsys, monkeypatch):
     qmix = help_blocks(["train", "--algo", "qmix"], capsys, monkeypatch)
     assert "one of search, two-step, matrix-qtran; default search" in qmix["--game"]
     assert "{search,two-step,matrix-qtran}" in qmix["--game"]
+
+
+@pytest.fixture
+def two_algos(monkeypatch):
+    return install(monkeypatch, {"fake": FakeAlgorithm("fake"), "other": FakeAlgorithm("other")})
+
+
+def store_two_algos(tmp_path, capsys) -> int:
+    """fake: two configs (omega2 0.8 and 0.95), 3 runs; other: one config, 2 runs."""
+    base = ["--runs-dir", str(tmp_path), "--episodes", "5", "--n-targets", "4"]
+    run_main(["train", "--algo", "fake", "--seeds", "0-1", *base], capsys)
+    run_main(["train", "--algo", "fake", "--seeds", "0", "--omega2", "0.8", *base], capsys)
+    run_main(["train", "--algo", "other", "--seeds", "3,5", *base, "--layers", "1,2,3"], capsys)
+    return 5
+
+
+def test_show_groups_by_algorithm_with_only_the_differing_fields(tmp_path, capsys, two_algos):
+    store_two_algos(tmp_path, capsys)
+    code, out, err = run_main(["show", str(tmp_path)], capsys)
+    assert code == 0, err
+    assert max(len(line) for line in out.splitlines()) <= 100
+    fake, other = out.split("\n\n")[:2]
+    assert fake.startswith("fake ") and "3 runs, 2 configs" in fake.splitlines()[0]
+    assert other.startswith("other ") and "2 runs, 1 config" in other.splitlines()[0]
+    rows = [line.split() for line in fake.splitlines() if " paper " in line]
+    assert [r[:3] for r in rows] == [["omega2=0.8", "0", "paper"], ["omega2=0.95", "0-1", "paper"]]
+    assert rows[0][3] == "20.00"  # succ%: one success in five episodes per seed
+    assert "omega2" not in other and "layers" not in other and "None" not in out
+    assert "3,5" in other and "episodes" not in fake + other
+
+
+def test_show_explains_every_metric_column(tmp_path, capsys, two_algos):
+    store_two_algos(tmp_path, capsys)
+    _, out, _ = run_main(["show", str(tmp_path)], capsys)
+    legend = out.split("\n\n")[-1]
+    for column in ("succ%", "avg_tgt", "avg_rew", "t_disc", "t_steps", "t_ms", "rate%", "J*"):
+        assert re.search(rf"^{re.escape(column)}\s+\w", legend, re.M), column
+    assert "paper" in legend and "final" in legend
+
+
+@pytest.mark.parametrize("width", [40, 60, 80, 100, 140])
+def test_show_table_fits_the_width(tmp_path, capsys, two_algos, width):
+    store_two_algos(tmp_path, capsys)
+    results = list(RunStore(tmp_path).iter_results())
+    text = cli.format_table(results, width=width)
+    assert max(len(line) for line in text.splitlines()) <= width
+    for column in ("succ%", "J*", "t_ms"):
+        assert column in text.split("\n\n")[0]
+
+
+def test_show_uses_the_terminal_width_on_a_tty(monkeypatch):
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True, raising=False)
+    monkeypatch.setenv("COLUMNS", "72")
+    assert cli._terminal_width() == 72
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: False, raising=False)
+    assert cli._terminal_width() == 100
+
+
+def test_show_csv_and_json_give_one_full_record_per_run(tmp_path, capsys, two_algos):
+    n = store_two_algos(tmp_path, capsys)
+    code, out, _ = run_main(["show", "--format", "json", str(tmp_path)], capsys)
+    records = json.loads(out)
+    assert code == 0 and len(records) == n
+    first = records[0]
+    assert {"name", "algo", "seed", "env", "algo_config", "metrics"} <= set(first)
+    assert first["env"]["n_targets"] == 4 and "omega2" in first["algo_config"]
+    assert isinstance(first["metrics"]["paper"]["succ"], float)
+    code, out, _ = run_main(["show", "--format", "csv", str(tmp_path)], capsys)
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert code == 0 and len(rows) == n
+    by_name = {r["name"]: r for r in rows}
+    for rec in records:
+        row = by_name[rec["name"]]
+        assert row["seed"] == str(rec["seed"]) and row["env.n_targets"] == "4"
+        assert float(row["metrics.paper.succ"]) == rec["metrics"]["paper"]["succ"]
+        assert json.loads(row["algo_config.layers"]) == rec["algo_config"]["layers"]
+
+
+def test_show_rejects_an_unknown_format(tmp_path, capsys):
+    code, _, err = run_main(["show", "--format", "xml", str(tmp_path)], capsys)
+    assert code == 2 and "argument --format: invalid choice: 'xml'" in err
+
+
+def test_show_labels_agent_and_target_counts_together(tmp_path, capsys, fake):
+    train(tmp_path, capsys, "--episodes", "2", "--n-targets", "4")
+    train(tmp_path, capsys, "--episodes", "2", "--n-targets", "4", "--n-agents", "2")
+    _, out, _ = run_main(["show", str(tmp_path)], capsys)
+    assert out.startswith("fake (distributed): 2 runs, 2 configs; differing: n_agents\n")
+    assert re.search(r"^2x4 +0 +paper ", out, re.M) and re.search(r"^3x4 +0 +paper ", out, re.M)
