@@ -388,6 +388,7 @@ class StackGreedyPolicy:
             self._h = self._play.initial_hidden(shape[1])
         with torch.no_grad():
             logits, self._h = self._play.step(xt, self._h)
+        self.last_logits = logits.reshape(b, n, -1)
         if self._states is None:
             actions = logits.argmax(dim=-1).reshape(b, n).cpu().numpy().astype(np.int64)
         else:

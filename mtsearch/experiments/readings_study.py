@@ -18,8 +18,15 @@ from typing import Any
 
 import numpy as np
 
+from mtsearch.algos.bandit import bandit_table
+from mtsearch.algos.entropy import UNIFORM_3, final_policy_entropy
 from mtsearch.experiments.executor import Trainer, train_population
-from mtsearch.experiments.grids import READINGS_SECTION, get_profile
+from mtsearch.experiments.grids import (
+    READINGS_SECTION,
+    SECTIONS,
+    get_profile,
+    section_cells,
+)
 from mtsearch.experiments.sensitivity import (
     DEFAULT,
     SCREEN_METRICS,
@@ -33,6 +40,7 @@ from mtsearch.experiments.sensitivity import (
     full_cells,
     reading,
     screening_cells,
+    select_from_store,
     train_sensitivity,
 )
 from mtsearch.paper import load_paper
@@ -40,6 +48,7 @@ from mtsearch.runs import RunStore
 from mtsearch.version import code_version
 
 N_SELECTED = 3
+REINFORCE_ALGOS = ("reinforce-ap", "reinforce")
 FULL_METRICS = ("succ", "avg_tgt", "rate_tgt", "avg_rew", "J_star")
 _FRAMEWORK = {
     "preference_action": "sample",
@@ -155,9 +164,37 @@ def select_nearest(records: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
 STUDY = Study(READINGS_SECTION, READINGS, select_nearest)
 
 
+ENTROPY_EPISODES = 5  # final-protocol episodes per run (≈ 6 000 agent steps at T_max = 400)
+
+
+def _run_entropies(specs, store: RunStore) -> list[float | None]:
+    out = []
+    for s in specs:
+        run = store.load(s) if store.has(s) else None
+        weighed = run is not None and run.weights
+        out.append(final_policy_entropy(run, ENTROPY_EPISODES) if weighed else None)
+    return out
+
+
+def stored_entropies(profile, store: RunStore, seeds: int | None = None) -> list[dict[str, Any]]:
+    """The final policy's entropy of every stored REINFORCE run of §5.2-5.4, per cell."""
+    out = []
+    seen: set[str] = set()
+    for section in SECTIONS:
+        for c in section_cells(section, profile, seeds):
+            if c.where.get("algo") not in REINFORCE_ALGOS or c.id in seen:
+                continue
+            seen.add(c.id)
+            ent = _run_entropies(c.specs, store)
+            if any(e is not None for e in ent):
+                out.append({"section": section, "where": c.where, "per_seed": ent})
+    return out
+
+
 def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, Any]:
     """metrics.json of the study from the stored runs (stage (b) left empty until stored)."""
-    screen = _records(screening_cells(profile, seeds, STUDY), store)
+    screen_c = screening_cells(profile, seeds, STUDY)
+    screen = _records(screen_c, store)
     selected = select_nearest(screen)
     full_c = full_cells(profile, selected, seeds, STUDY)
     have_full = all(store.has(s) for c in full_c for s in c.specs)
@@ -172,6 +209,9 @@ def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, 
             and all(c["verdict"] == "reproduced" for c in band if c["reading"] == b["reading"])
         }
     )
+    for rec, cell in zip(screen + full, screen_c + (full_c if full else []), strict=True):
+        if not cell.reference:
+            rec["final_entropy"] = _run_entropies(cell.specs, store)
     return {
         "section": READINGS_SECTION,
         "profile": profile.name,
@@ -187,6 +227,8 @@ def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, 
         "full": scores(full, "full"),
         "table3_band": band,
         "reached": reached,
+        "stored_entropy": stored_entropies(profile, store, seeds),
+        "bandit": bandit_table(),
     }
 
 
@@ -245,14 +287,77 @@ def _cell(v: float | None, metric: str) -> str:
     return "—" if v is None else f"{v:.{DIGITS[metric]}f}"
 
 
-def _score_table(rows: Sequence[Mapping[str, Any]], flips: Mapping[str, str]) -> str:
-    header = ["reading", "what it changes", *FULL_METRICS, "D"]
+def _entropies(values: Sequence[float | None] | None) -> str:
+    got = [v for v in values or [] if v is not None]
+    return ", ".join(f"{v:.2f}" for v in got) if got else "—"
+
+
+def _score_table(
+    rows: Sequence[Mapping[str, Any]],
+    flips: Mapping[str, str],
+    entropy: Mapping[str, Sequence[float | None]],
+) -> str:
+    header = ["reading", "what it changes", *FULL_METRICS, "D", "final entropy per seed"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         d = "—" if r["score"] is None else f"{r['score']:.3f}"
         cols = [_cell(r.get(m), m) for m in FULL_METRICS]
-        lines.append("| " + " | ".join([r["reading"], flips[r["reading"]], *cols, d]) + " |")
+        ent = _entropies(entropy.get(r["reading"]))
+        lines.append("| " + " | ".join([r["reading"], flips[r["reading"]], *cols, d, ent]) + " |")
     return "\n".join(lines)
+
+
+def _stage_entropy(data: Mapping[str, Any], stage: str) -> dict[str, Sequence[float | None]]:
+    return {
+        c["where"]["reading"]: c.get("final_entropy")
+        for c in data["cells"]
+        if c["where"].get("stage") == stage
+    }
+
+
+def entropy_markdown(data: Mapping[str, Any] | None) -> str:
+    """The final policy's entropy of every stored REINFORCE cell, against ln 3 (uniform)."""
+    rows = [] if data is None else data.get("stored_entropy", [])
+    if not rows:
+        return "No stored REINFORCE runs with weights under this profile.\n"
+    lines = [
+        "| section | algorithm | start | N_R × N_T | ω₂ | final entropy per seed (nats) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        w = r["where"]
+        lines.append(
+            f"| {r['section']} | {w['algo']} | {w.get('start', '')} | "
+            f"{w.get('n_agents', '')} × {w.get('n_targets', '')} | {w.get('omega2', '—')} | "
+            f"{_entropies(r['per_seed'])} |"
+        )
+    return (
+        f"Mean entropy of softmax(h) over the agent steps of {ENTROPY_EPISODES} final-protocol "
+        f"episodes per run, from its stored weights; a uniform choice of 3 actions has ln 3 = "
+        f"{UNIFORM_3:.4f}.\n\n" + "\n".join(lines) + "\n"
+    )
+
+
+def bandit_markdown(data: Mapping[str, Any] | None) -> str:
+    """The bandit table: each reading's final entropy and probability of the best arm."""
+    rows = [] if data is None else data.get("bandit", [])
+    if not rows:
+        return ""
+    lines = [
+        "| reading | arm means | final entropy per seed | P(best arm) per seed |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        arms = ", ".join(f"{a:g}" for a in r["arm_means"])
+        best = ", ".join(f"{v:.3f}" for v in r["best_arm_prob"])
+        lines.append(f"| {r['reading']} | {arms} | {_entropies(r['final_entropy'])} | {best} |")
+    cfg = rows[0]["config"]
+    return (
+        f"3 arms, {len(rows[0]['best_arm_prob'])} seeds, {cfg['episodes']} episodes of 8 pulls "
+        f"(γ = 0, so G_t = r_t), Gaussian noise σ = 0.5, RMSprop lr {cfg['lr']:g}, ε linear "
+        f"{cfg['eps_start']:g} → {cfg['eps_end']:g}, ω₂ = {cfg['omega2']:g}; the selector, the "
+        "loss and the optimiser are the search task's own.\n\n" + "\n".join(lines) + "\n"
+    )
 
 
 def readings_summary(data: Mapping[str, Any] | None) -> str:
@@ -288,7 +393,9 @@ def readings_markdown(data: Mapping[str, Any] | None) -> str:
         "N_T), the pre-registered score (docs/readings_study.md); random-walk rows are "
         "references, not ranked.",
         f"**Screen** ({sb['episodes']} episodes × {sb['seeds']} seeds per reading)",
-        _score_table(data["screen"], flips) if data["screen"] else "No screening runs stored.",
+        _score_table(data["screen"], flips, _stage_entropy(data, "screen"))
+        if data["screen"]
+        else "No screening runs stored.",
     ]
     if data["selected"]:
         parts.append(
@@ -298,7 +405,7 @@ def readings_markdown(data: Mapping[str, Any] | None) -> str:
         )
     parts.append(f"**Full budget** ({fb['episodes']} episodes × {fb['seeds']} seeds)")
     if data["full"]:
-        parts.append(_score_table(data["full"], flips))
+        parts.append(_score_table(data["full"], flips, _stage_entropy(data, "full")))
         lines = ["| reading | metric | Table 3 ω₂ = 0.95 under it | detail |", "|---|---|---|---|"]
         lines += [
             f"| {b['reading']} | {b['metric']} | {b['verdict']} | {b['detail']} |"
@@ -308,3 +415,58 @@ def readings_markdown(data: Mapping[str, Any] | None) -> str:
     else:
         parts.append("The full-budget runs are not stored yet.")
     return "\n\n".join(parts) + "\n"
+
+
+# --- figures -------------------------------------------------------------------------------
+
+DIAGNOSTIC_LABELS = {
+    "entropy": "policy entropy (nats)",
+    "positive_return_share": "share of steps with G_t > 0",
+    "return0": "G_0 (return of the first step)",
+    "grad_norm": "grad norm before clipping",
+}
+
+
+def plot_diagnostics(profile, store: RunStore, stage: str, path: Path, seeds=None) -> Path | None:
+    """The learner diagnostics per training episode of each stored reading of `stage`: mean
+    over seeds (line) and min-max over seeds (band), smoothed over 1/50 of the run."""
+    import matplotlib.pyplot as plt
+
+    from mtsearch.experiments.plots import seed_band
+
+    if stage == "screen":
+        cells = screening_cells(profile, seeds, STUDY)
+    else:
+        selected = select_from_store(profile, store, seeds, STUDY) or ()
+        cells = full_cells(profile, selected, seeds, STUDY)
+    runs = {
+        c.where["reading"]: [store.load(s) for s in c.specs]
+        for c in cells
+        if not c.reference and all(store.has(s) for s in c.specs)
+    }
+    runs = {k: v for k, v in runs.items() if all("entropy" in r.curves for r in v)}
+    if not runs:
+        return None
+    fig, axes = plt.subplots(1, len(DIAGNOSTIC_LABELS), figsize=(18, 3.8))
+    for ax, (key, label) in zip(axes, DIAGNOSTIC_LABELS.items(), strict=True):
+        for name, results in runs.items():
+            curves = [r.curves[key] for r in results]
+            mean, lo, hi = seed_band(curves, max(1, len(curves[0]) // 50))
+            x = np.arange(mean.size)
+            (line,) = ax.plot(x, mean, lw=1.2, label=name)
+            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.15)
+        ax.set_xlabel("training episode")
+        ax.set_ylabel(label)
+    axes[0].axhline(UNIFORM_3, color="grey", ls=":", label="ln 3 (uniform)")
+    axes[3].set_yscale("log")
+    axes[0].legend(fontsize=7, ncol=2)
+    n_seeds = len(next(iter(runs.values())))
+    fig.suptitle(
+        f"Table 3 configuration, {stage} stage: mean over {n_seeds} seeds (line), "
+        "min–max over seeds (band)"
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -7,7 +7,7 @@ import papermill
 import pytest
 
 NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "04_algorithm.ipynb"
-FIGURES = ("eq21_frequencies", "beta_trace", "training_curves")
+FIGURES = ("eq21_frequencies", "beta_trace", "training_curves", "diagnostics")
 
 
 @pytest.mark.slow
@@ -35,3 +35,4 @@ def test_notebook_04_runs_and_saves_figures(tmp_path):
         assert path.stat().st_size > 5000
     printed = "".join(o.get("text", "") for c in nb.cells for o in c.get("outputs", []))
     assert "targets found, last" in printed and "actions chosen:" in printed
+    assert "entropy, last" in printed and "no stored Table 3 runs" in printed

@@ -48,6 +48,13 @@ def test_notebook_runs_under_papermill(section, results_dir):
         assert data["budget"]["full"] == {"episodes": 20, "max_steps": 40, "seeds": 2}
         assert len(data["selected"]) == 2 and "**(b) Full budget**" in shown
         return
+    if section == "readings":
+        assert data["budget"]["screen"] == {"episodes": 10, "max_steps": 40, "seeds": 2}
+        assert len(data["selected"]) == 3 and "**Full budget**" in shown
+        assert "P(best arm) per seed" in shown and "final entropy per seed" in shown
+        for stage in ("screen", "full"):
+            assert (results_dir / section / "figures" / f"diagnostics_{stage}.png").exists()
+        return
     assert data["profile"] == "quick" and data["budget"] == {"episodes": 20, "max_steps": 40}
     assert set(data["figures"]) >= EXPECTED_FIGURES[section]
     for rel in data["figures"].values():
