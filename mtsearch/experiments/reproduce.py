@@ -9,9 +9,13 @@ import argparse
 import json
 import os
 import platform
+import sys
+import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
+
+from jupyter_client import AsyncKernelManager
 
 from mtsearch.experiments import readings_study, sensitivity
 from mtsearch.experiments.executor import check_scheduler, run_specs, scheduler_address
@@ -130,21 +134,60 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def execute_notebook(section: str, results_dir: Path, parameters: dict[str, Any]) -> Path:
     """Run the section's notebook with papermill into <results_dir>/notebooks/."""
-    import papermill
-
     name = {**MODEL_NOTEBOOKS, **NOTEBOOKS}[section]
     out = results_dir / "notebooks" / name
     out.parent.mkdir(parents=True, exist_ok=True)
+    run_papermill(NOTEBOOK_DIR / name, out, parameters, NOTEBOOK_DIR)
+    _scrub_paths(out)
+    return out
+
+
+def run_papermill(src: Path, out: Path, parameters: dict[str, Any], cwd: Path) -> None:
+    import papermill
+
     papermill.execute_notebook(
-        str(NOTEBOOK_DIR / name),
+        str(src),
         str(out),
         parameters=parameters,
         kernel_name="python3",
-        cwd=str(NOTEBOOK_DIR),
+        cwd=str(cwd),
         progress_bar=False,
+        kernel_manager_class=QuietKernelManager,
     )
-    _scrub_paths(out)
-    return out
+
+
+# What the notebook kernel writes to its stderr on every run and is no error: ipykernel warns
+# that its loopback TCP sockets are unencrypted, and logs the SIGINT that jupyter_client sends
+# before each shutdown request when it lands outside a cell.
+KERNEL_NOISE = (
+    "Kernel is running over TCP without encryption",
+    "KeyboardInterrupt caught in kernel",
+)
+
+
+class QuietKernelManager(AsyncKernelManager):
+    """A kernel whose stderr reaches ours through a pipe that drops the KERNEL_NOISE lines."""
+
+    async def start_kernel(self, **kw: Any) -> None:
+        read_fd, write_fd = os.pipe()
+        try:
+            await super().start_kernel(stderr=write_fd, **kw)
+        except BaseException:
+            os.close(read_fd)
+            raise
+        finally:
+            os.close(write_fd)  # the kernel holds its own copy
+        threading.Thread(
+            target=_forward_kernel_stderr, args=(read_fd, sys.stderr), daemon=True
+        ).start()
+
+
+def _forward_kernel_stderr(read_fd: int, out: TextIO) -> None:
+    with open(read_fd, encoding="utf-8", errors="replace") as pipe:
+        for line in pipe:
+            if not any(noise in line for noise in KERNEL_NOISE):
+                out.write(line)
+                out.flush()
 
 
 def repo_relative(path: Path, start: Path = REPO_ROOT) -> str:

@@ -589,3 +589,42 @@ def test_show_labels_agent_and_target_counts_together(tmp_path, capsys, fake):
     _, out, _ = run_main(["show", str(tmp_path)], capsys)
     assert out.startswith("fake (distributed): 2 runs, 2 configs; differing: n_agents\n")
     assert re.search(r"^2x4 +0 +paper ", out, re.M) and re.search(r"^3x4 +0 +paper ", out, re.M)
+
+
+# ---- reproduce: the notebook kernel's own stderr -------------------------------------------
+
+
+def test_kernel_stderr_filter_drops_only_the_known_noise():
+    from mtsearch.experiments import reproduce
+
+    read_fd, write_fd = os.pipe()
+    lines = [
+        "[IPKernelApp] WARNING | Kernel is running over TCP without encryption. All ...\n",
+        "[IPKernelApp] ERROR | KeyboardInterrupt caught in kernel\n",
+        "[IPKernelApp] ERROR | Exception in message handler:\n",
+        "Traceback (most recent call last): ...\n",
+    ]
+    with open(write_fd, "w") as pipe:
+        pipe.writelines(lines)
+    out = io.StringIO()
+    reproduce._forward_kernel_stderr(read_fd, out)
+    assert out.getvalue() == "".join(lines[2:])
+
+
+def test_notebook_run_keeps_the_kernel_quiet_but_its_errors(tmp_path, capfd):
+    import nbformat
+
+    from mtsearch.experiments import reproduce
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_code_cell("x = 1", metadata={"tags": ["parameters"]}),
+        nbformat.v4.new_code_cell("import os\nos.write(2, b'kernel says %d\\n' % x)"),
+    ]
+    nb.metadata["kernelspec"] = {"name": "python3", "language": "python", "display_name": "py"}
+    src = tmp_path / "in.ipynb"
+    nbformat.write(nb, src)
+    reproduce.run_papermill(src, tmp_path / "out.ipynb", {"x": 7}, tmp_path)
+    err = capfd.readouterr().err
+    assert "without encryption" not in err and "KeyboardInterrupt" not in err
+    assert "kernel says 7" in err or "kernel says 7" in (tmp_path / "out.ipynb").read_text()
