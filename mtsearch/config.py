@@ -19,6 +19,7 @@ from mtsearch.validation import (
 
 START_MODES = ("distributed", "centralized")
 TARGET_MODES = (0, 1, 2, "mix")
+BOUNDARY_RULES = ("clip", "once", "reflect")  # SPEC §2.1 reading S6, docs/interpretations.md
 
 _OWNER = "EnvConfig"
 
@@ -48,6 +49,9 @@ class EnvConfig:
     find_reward: float = 5.0  # r_1, per agent per target
     all_found_reward: float = 100.0  # r_2
     boundary_penalty: float = -3.0  # r_p
+    # SPEC §2.1 S6: r_p on every clipped move ("clip"), once per contact ("once"), or on every
+    # clipped move with the heading reflected at the edge ("reflect").
+    boundary: str = "clip"
     movement_cost: float = -1.0  # r_m, per agent
     collision_alpha: float = 1.0  # α of Eq. 6
     collision_beta: float = 0.1  # β of Eq. 6
@@ -114,6 +118,7 @@ class EnvConfig:
             "presence_penalty",
         ):
             check_real(o, name, getattr(self, name))
+        check_choice(o, "boundary", self.boundary, BOUNDARY_RULES)
         _check_tuple(o, "reference_direction", self.reference_direction, 2, 2)
         for k, v in enumerate(self.reference_direction):
             check_real(o, f"reference_direction[{k}]", v)
@@ -162,7 +167,11 @@ class EnvConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
+        """The fields as JSON values; `boundary` only when it is not "clip", so the configs
+        (and run keys) from before the field existed stay as they were."""
         d = dataclasses.asdict(self)
+        if d["boundary"] == "clip":
+            del d["boundary"]
         for k, v in d.items():
             if isinstance(v, tuple):
                 d[k] = [list(p) if isinstance(p, tuple) else p for p in v]

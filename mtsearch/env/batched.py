@@ -73,6 +73,8 @@ def param_row(config: EnvConfig) -> np.ndarray:
     p[K.P_BETA_PI] = p[K.P_BETA] / math.pi
     p[K.P_SAFE2] = p[K.P_SAFE] * p[K.P_SAFE]
     p[K.P_AVOID2] = p[K.P_AVOID] * p[K.P_AVOID]
+    p[K.P_ONCE] = 1.0 if config.boundary == "once" else 0.0
+    p[K.P_REFLECT] = 1.0 if config.boundary == "reflect" else 0.0
     return p
 
 
@@ -180,10 +182,12 @@ class BatchedSearchEnv:
         )
         self._rng = new_streams(seeds, streams)
 
-        # Agent state with the batch innermost (kernels.py); agent_pos and heading view into it.
+        # Agent state with the batch innermost (kernels.py); agent_pos, heading and contact
+        # view into it.
         self._agents = np.zeros((K.N_PLANES, n, n_batch))
         self._agent_pos = self._agents[K.A_X : K.A_Y + 1].transpose(2, 1, 0)
         self._heading = self._agents[K.A_PHI].T
+        self._contact = self._agents[K.A_CONTACT].T
         self._envp = np.ascontiguousarray(self._params[self._pidx][:, K.ENV_COLUMNS].T)
         self._target_pos = np.zeros((n_batch, m, 2))
         self._found = np.zeros((n_batch, m), dtype=np.bool_)
@@ -213,6 +217,7 @@ class BatchedSearchEnv:
             self._pidx,
             self._yaw,
             self.max_steps,
+            bool(self._params[:, [K.P_ONCE, K.P_REFLECT]].any()),
             self._rng,
             self._envp,
             self._agents,
@@ -410,12 +415,15 @@ class BatchedSearchEnv:
         target_pos: Any = None,
         found: Any = None,
         t: Any = None,
+        contact: Any = None,
     ) -> np.ndarray:
-        """Place agents, headings, targets, found flags and time exactly; returns obs.
+        """Place agents, headings, targets, found flags, time and boundary contact flags
+        (`contact`, SPEC §2.1 S6) exactly; returns obs.
 
         Each argument may have the full batch shape or lack the batch axis (then it applies
-        to every env). Targets newly marked found get found_step = t; the sensor flag clears;
-        envs with every target found count as terminated.
+        to every env); one left out (None) keeps its value. Targets newly marked found get
+        found_step = t; the sensor flag clears; envs with every target found count as
+        terminated.
         """
         if not self._started:
             self.reset()
@@ -441,6 +449,8 @@ class BatchedSearchEnv:
             self._found_step[newly] = np.broadcast_to(self._t[:, None], (b, m))[newly]
             self._found_step[~arr] = -1
             self._found[...] = arr
+        if contact is not None:
+            self._contact[...] = self._array("contact", contact, (b, n), np.bool_)
         self._sensor[...] = 0.0
         self._terminated[...] = self._found.all(axis=1)
         self._truncated[...] = False
@@ -491,6 +501,12 @@ class BatchedSearchEnv:
     @property
     def heading(self) -> np.ndarray:
         return self._view(self._heading)
+
+    @property
+    def contact(self) -> np.ndarray:
+        """[B, N] bool, kept by the boundary rule "once" (SPEC §2.1 S6): the agent's last move
+        ended on the area's edge. Reset to False at episode start; only "once" updates it."""
+        return self._view(self._contact != 0.0)
 
     @property
     def target_pos(self) -> np.ndarray:

@@ -12,9 +12,11 @@ increasing order (live[b, :n_live[b]]) and their coordinates (live_xy[b, 0] x, l
 so a step touches only unfound targets, in the order the draws need.
 
 Agent state is laid out with the batch innermost: agents[plane, i, b] with the planes A_X, A_Y
-(position), A_PHI (heading), A_COS, A_SIN (its cos and sin), so the move loop runs unit-stride
-across envs and vectorizes; the per-env constants it reads are gathered once into envp[E_*, b]
-for the same reason. The public agent_pos [B, N, 2] and heading [B, N] are views into it.
+(position), A_PHI (heading), A_COS, A_SIN (its cos and sin), A_CONTACT (1.0 while the agent is
+in contact with the boundary, kept by the rule "once" of SPEC §2.1 S6), so the move loop runs
+unit-stride across envs and vectorizes; the per-env constants it reads are gathered once into
+envp[E_*, b] for the same reason. The public agent_pos [B, N, 2] and heading [B, N] are views
+into it, and the contact flags [B, N] are read from it.
 """
 
 from __future__ import annotations
@@ -60,8 +62,11 @@ P_GAIN = 31  # R_s·f_a·V_R of Eq. 3
 P_BETA_PI = 32  # β / π of Eq. 6
 P_SAFE2 = 33  # R_s²
 P_AVOID2 = 34  # D_a²
-# The odor of each of the RING_SETS ring bit sets of _scan (bit 5 masked off), columns 35..66.
-P_ODOR_TABLE = 35
+# The boundary rule (EnvConfig.boundary, SPEC §2.1 S6) as two 0/1 flags; both 0 is "clip".
+P_ONCE = 35
+P_REFLECT = 36
+# The odor of each of the RING_SETS ring bit sets of _scan (bit 5 masked off), columns 37..68.
+P_ODOR_TABLE = 37
 RING_SETS = 32
 N_PARAMS = P_ODOR_TABLE + RING_SETS
 
@@ -71,7 +76,8 @@ A_Y = 1
 A_PHI = 2
 A_COS = 3
 A_SIN = 4
-N_PLANES = 5
+A_CONTACT = 5
+N_PLANES = 6
 
 # Rows of the per-env constants envp[N_ENV_ROWS, B]: envp[r, b] = params[pidx[b], ENV_COLUMNS[r]].
 E_WIDTH = 0
@@ -80,11 +86,13 @@ E_SPEED = 2
 E_INV_W = 3
 E_INV_H = 4
 E_INV_ODOR = 5
-ENV_COLUMNS = (P_WIDTH, P_HEIGHT, P_SPEED, P_INV_W, P_INV_H, P_INV_ODOR)
+E_ONCE = 6
+E_REFLECT = 7
+ENV_COLUMNS = (P_WIDTH, P_HEIGHT, P_SPEED, P_INV_W, P_INV_H, P_INV_ODOR, P_ONCE, P_REFLECT)
 N_ENV_ROWS = len(ENV_COLUMNS)
 
 # Rows of the move loop's per-env results moved[N_MOVED, B].
-M_CLIPPED = 0
+M_PAID = 0  # moves that pay r_p
 M_CLOSEST2 = 1
 N_MOVED = 2
 
@@ -209,6 +217,15 @@ def turn(phi, dphi):
     return phi - 2.0 * math.pi * k
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def reflect(phi, flip_x, flip_y):
+    """Heading phi in [-π, π) reflected at a vertical edge (flip_x: cos φ flips, φ -> π - φ)
+    and/or a horizontal one (flip_y: sin φ flips, φ -> -φ), back in [-π, π) for turn()."""
+    a = -phi if flip_y else phi
+    a = math.pi - a if flip_x else a
+    return a - 2.0 * math.pi if a >= math.pi else a
+
+
 @njit(cache=True, error_model="numpy")
 def reset_kernel(
     mask,
@@ -246,6 +263,7 @@ def reset_kernel(
             agents[A_PHI, i, b] = h0
             agents[A_COS, i, b] = math.cos(h0)
             agents[A_SIN, i, b] = math.sin(h0)
+            agents[A_CONTACT, i, b] = 0.0
             sensor[b, i] = 0.0
         episode_targets(
             rng[b],
@@ -325,18 +343,32 @@ def observe_kernel(
             odor_out[b, i] = smelled
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _closest(agents, moved):
+    """moved[M_CLOSEST2, b] = the smallest squared distance of a pair of agents in env b."""
+    n_agents, n_batch = agents.shape[1], agents.shape[2]
+    for b in range(n_batch):
+        moved[M_CLOSEST2, b] = math.inf
+    for i in range(n_agents):
+        for j in range(i + 1, n_agents):
+            for b in range(n_batch):
+                dx = agents[A_X, i, b] - agents[A_X, j, b]
+                dy = agents[A_Y, i, b] - agents[A_Y, j, b]
+                d2 = dx * dx + dy * dy
+                moved[M_CLOSEST2, b] = min(moved[M_CLOSEST2, b], d2)
+
+
 # Not inlined: compiled inside step_kernel the loop does not vectorize (LLVM then sees it
 # among too many other accesses to version it for aliasing).
 @njit(cache=True, error_model="numpy")
 def _move(done, envp, yawed, agents, moved):
-    """Steps 1-2 of every env at once: turn, move, clip to the area (Eq. 1-2); then
-    moved[M_CLIPPED, b] = how many moves were clipped and moved[M_CLOSEST2, b] = the smallest
-    squared distance of a pair of agents. Envs innermost and branch-free, so the loops vectorize:
-    a done env's lanes are computed too and then keep their old values."""
+    """Steps 1-2 of every env at once under the boundary rule "clip": turn, move, clip to the
+    area (Eq. 1-2); moved[M_PAID, b] = how many moves were clipped; then _closest. Envs
+    innermost and branch-free, so the loop vectorizes: a done env's lanes are computed too and
+    then keep their old values."""
     n_agents, n_batch = agents.shape[1], agents.shape[2]
     for b in range(n_batch):
-        moved[M_CLIPPED, b] = 0.0
-        moved[M_CLOSEST2, b] = math.inf
+        moved[M_PAID, b] = 0.0
     for i in range(n_agents):
         for b in range(n_batch):
             on = not done[b]
@@ -354,20 +386,65 @@ def _move(done, envp, yawed, agents, moved):
             width = envp[E_WIDTH, b]
             height = envp[E_HEIGHT, b]
             out = int(x < 0.0) | int(x > width) | int(y < 0.0) | int(y > height)
-            moved[M_CLIPPED, b] += float(out) if on else 0.0
+            moved[M_PAID, b] += float(out) if on else 0.0
             agents[A_PHI, i, b] = phi if on else agents[A_PHI, i, b]
             agents[A_COS, i, b] = c if on else c0
             agents[A_SIN, i, b] = s if on else s0
             # The clip leaves an inside point unchanged.
             agents[A_X, i, b] = min(max(x, 0.0), width) if on else x0
             agents[A_Y, i, b] = min(max(y, 0.0), height) if on else y0
+    _closest(agents, moved)
+
+
+# A loop of its own: the rules' work inside _move's loop made a batch of "clip" envs pay for
+# it (that loop measured ~1.7x slower at B = 1024), and a branch on the rule stops it vectorizing.
+@njit(cache=True, error_model="numpy")
+def _move_rules(done, envp, yawed, agents, moved):
+    """_move under each env's boundary rule of SPEC §2.1 S6 (envp rows E_ONCE, E_REFLECT; both
+    0 is "clip"). "once": r_p when a contact starts; "reflect": as "clip", and the heading's
+    component normal to the edge hit flips."""
+    n_agents, n_batch = agents.shape[1], agents.shape[2]
+    for b in range(n_batch):
+        moved[M_PAID, b] = 0.0
     for i in range(n_agents):
-        for j in range(i + 1, n_agents):
-            for b in range(n_batch):
-                dx = agents[A_X, i, b] - agents[A_X, j, b]
-                dy = agents[A_Y, i, b] - agents[A_Y, j, b]
-                d2 = dx * dx + dy * dy
-                moved[M_CLOSEST2, b] = min(moved[M_CLOSEST2, b], d2)
+        for b in range(n_batch):
+            on = not done[b]
+            phi = turn(agents[A_PHI, i, b], yawed[0, i, b])  # Eq. 2
+            c0 = agents[A_COS, i, b]
+            s0 = agents[A_SIN, i, b]
+            c = c0 * yawed[1, i, b] - s0 * yawed[2, i, b]
+            s = s0 * yawed[1, i, b] + c0 * yawed[2, i, b]
+            x0 = agents[A_X, i, b]
+            y0 = agents[A_Y, i, b]
+            x = x0 + envp[E_SPEED, b] * c  # Eq. 2
+            y = y0 + envp[E_SPEED, b] * s
+            width = envp[E_WIDTH, b]
+            height = envp[E_HEIGHT, b]
+            out_x = int(x < 0.0) | int(x > width)
+            out_y = int(y < 0.0) | int(y > height)
+            # "reflect": the heading's component normal to the edge hit flips.
+            flip_x = int(envp[E_REFLECT, b] != 0.0) & out_x
+            flip_y = int(envp[E_REFLECT, b] != 0.0) & out_y
+            phi = reflect(phi, flip_x, flip_y) if flip_x | flip_y else phi
+            c = -c if flip_x else c
+            s = -s if flip_y else s
+            agents[A_PHI, i, b] = phi if on else agents[A_PHI, i, b]
+            agents[A_COS, i, b] = c if on else c0
+            agents[A_SIN, i, b] = s if on else s0
+            x = min(max(x, 0.0), width)
+            y = min(max(y, 0.0), height)
+            agents[A_X, i, b] = x if on else x0
+            agents[A_Y, i, b] = y if on else y0
+            # In contact ("once" keeps the flag): the move ends on the edge, clipped or not; the
+            # avoidance push of step 4 is not a move and does not count. "once" pays when a
+            # contact starts, the other rules for every clipped move.
+            edge = int(x == 0.0) | int(x == width) | int(y == 0.0) | int(y == height)
+            once = int(envp[E_ONCE, b] != 0.0)
+            was = int(agents[A_CONTACT, i, b] != 0.0)
+            paid = (edge & ~was) if once else (out_x | out_y)
+            moved[M_PAID, b] += float(paid) if on else 0.0
+            agents[A_CONTACT, i, b] = float(edge) if on and once else agents[A_CONTACT, i, b]
+    _closest(agents, moved)
 
 
 # Not inlined: rarely run, and kept out of step_kernel's main loop it leaves that loop leaner.
@@ -428,6 +505,7 @@ def step_kernel(
     pidx,
     yaw,
     t_max,
+    rules,
     rng,
     envp,
     agents,
@@ -456,8 +534,9 @@ def step_kernel(
     components [B, C], obs [B, N, D], sensor_out and odor_out [B, N] of every env; finished
     envs get zero reward and are left unchanged.
 
-    yaw[p, a] = (Δφ, cos Δφ, sin Δφ) of action a in config row p; push, yawed [3, N, B] and
-    moved [N_MOVED, B] are scratch.
+    yaw[p, a] = (Δφ, cos Δφ, sin Δφ) of action a in config row p; rules: some env has a
+    boundary rule other than "clip" (SPEC §2.1 S6); push, yawed [3, N, B] and moved [N_MOVED, B]
+    are scratch.
     """
     n_agents, n_batch = agents.shape[1], agents.shape[2]
     n_targets = found.shape[1]
@@ -471,8 +550,12 @@ def step_kernel(
             yawed[0, i, b] = yaw[p, a, 0]
             yawed[1, i, b] = yaw[p, a, 1]
             yawed[2, i, b] = yaw[p, a, 2]
-    # 1-2. Turn, move, clip to the area, every env at once; a clipped move costs r_p.
-    _move(done, envp, yawed, agents, moved)
+    # 1-2. Turn, move, clip to the area, every env at once; a clipped move costs r_p (once per
+    # contact under "once").
+    if rules:
+        _move_rules(done, envp, yawed, agents, moved)
+    else:
+        _move(done, envp, yawed, agents, moved)
 
     # Steps 3-8 env by env in one pass: with the move out of it, one pass measured faster than
     # two (with the move in it too, the loop body ran ~40 % slower; register pressure).
@@ -485,14 +568,14 @@ def step_kernel(
             continue
 
         # 3-4. Collision penalty and avoidance push, both from the positions after the move.
-        # Pairs farther apart than D_a neither collide nor push: only when _move found a pair
+        # Pairs farther apart than D_a neither collide nor push: only when _closest found a pair
         # closer the pairs are gone through one by one.
         collision = 0.0
         if moved[M_CLOSEST2, b] < params[p, P_AVOID2]:
             collision = _avoid(b, p, params, envp, agents, push)
 
-        n_clipped = moved[M_CLIPPED, b]
-        boundary = params[p, P_RP] * n_clipped if n_clipped > 0 else 0.0
+        n_paid = moved[M_PAID, b]
+        boundary = params[p, P_RP] * n_paid if n_paid > 0 else 0.0
 
         # 5. Detection on the final positions: draws only for live targets within R_v of some
         # agent, in increasing target order; a target is found once however many agents see it.
@@ -583,6 +666,7 @@ def step_checked(
     pidx,
     yaw,
     t_max,
+    rules,
     rng,
     envp,
     agents,
@@ -617,6 +701,7 @@ def step_checked(
         pidx,
         yaw,
         t_max,
+        rules,
         rng,
         envp,
         agents,
@@ -653,6 +738,7 @@ def step_kernel_parallel(
     pidx,
     yaw,
     t_max,
+    rules,
     rng,
     envp,
     agents,
@@ -694,6 +780,7 @@ def step_kernel_parallel(
             pidx[lo:hi],
             yaw,
             t_max,
+            rules,
             rng[lo:hi],
             envp[:, lo:hi],
             agents[:, :, lo:hi],

@@ -80,10 +80,13 @@ class ReferenceEnv:
         self.t = 0
         self.done = self.terminated = self.truncated = False
         self.sensor = [0.0] * c.n_agents
+        self.contact = [False] * c.n_agents
         self.odor = self._odor()
         return self.observe()
 
-    def set_state(self, agent_pos=None, heading=None, target_pos=None, found=None, t=None):
+    def set_state(
+        self, agent_pos=None, heading=None, target_pos=None, found=None, t=None, contact=None
+    ):
         if agent_pos is not None:
             self.pos = [[float(x), float(y)] for x, y in agent_pos]
         if heading is not None:
@@ -100,6 +103,8 @@ class ReferenceEnv:
                 if not f:
                     self.found_step[j] = -1
             self.found = [bool(f) for f in found]
+        if contact is not None:
+            self.contact = [bool(k) for k in contact]
         self.sensor = [0.0] * self.cfg.n_agents
         self.done = self.terminated = all(self.found)
         self.truncated = False
@@ -140,7 +145,8 @@ class ReferenceEnv:
         if self.done:
             return self.observe(), 0.0, self.terminated, self.truncated, comp
         yaw = c.yaw_actions
-        # 1-2: turn and move (Eq. 1-2), clip, r_p per clipped agent.
+        # 1-2: turn and move (Eq. 1-2), clip, r_p per clipped agent under the boundary rule
+        # (SPEC §2.1 S6).
         for i in range(n):
             dphi = yaw[int(actions[i])]
             self.heading[i] = _wrap(self.heading[i] + dphi)
@@ -150,9 +156,27 @@ class ReferenceEnv:
             self.hsin[i] = sin_phi * math.cos(dphi) + cos_phi * math.sin(dphi)
             x = self.pos[i][0] + c.speed * self.hcos[i]
             y = self.pos[i][1] + c.speed * self.hsin[i]
-            if not (0.0 <= x <= c.width and 0.0 <= y <= c.height):
-                comp["boundary"] += c.boundary_penalty
+            out_x = not 0.0 <= x <= c.width
+            out_y = not 0.0 <= y <= c.height
+            if c.boundary == "reflect":
+                # The heading's component normal to the edge hit flips.
+                if out_x:
+                    self.hcos[i] = -self.hcos[i]
+                    self.heading[i] = _wrap(math.pi - self.heading[i])
+                if out_y:
+                    self.hsin[i] = -self.hsin[i]
+                    self.heading[i] = _wrap(-self.heading[i])
             self.pos[i] = [_clip(x, c.width), _clip(y, c.height)]
+            # In contact: the move ends on the edge (clipped or not); the push is not a move.
+            x, y = self.pos[i]
+            contact = x in (0.0, c.width) or y in (0.0, c.height)
+            if c.boundary == "once":
+                paid = contact and not self.contact[i]  # once per contact
+                self.contact[i] = contact
+            else:
+                paid = out_x or out_y  # every clipped move
+            if paid:
+                comp["boundary"] += c.boundary_penalty
         # 3: collision penalty per agent of each close pair (Eq. 6).
         rx, ry = c.reference_direction
         rnorm = math.hypot(rx, ry)

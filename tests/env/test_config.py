@@ -1,10 +1,13 @@
 """Every EnvConfig validation rule raises one ValueError naming the field and allowed values."""
 
+import hashlib
 import math
 
 import pytest
 
+import mtsearch.cli as cli
 from mtsearch import EnvConfig
+from mtsearch.config import field_names
 
 # (field named in the message, overrides that break exactly that rule)
 BAD = [
@@ -46,6 +49,8 @@ BAD = [
     ("collision_alpha", {"collision_alpha": math.nan}),
     ("collision_beta", {"collision_beta": math.nan}),
     ("presence_penalty", {"presence_penalty": -math.inf}),
+    ("boundary", {"boundary": "bounce"}),
+    ("boundary", {"boundary": None}),
     ("reference_direction", {"reference_direction": (0.0, 0.0)}),
     ("reference_direction", {"reference_direction": (0.0, 1.0, 0.0)}),
     ("reference_direction[0]", {"reference_direction": (math.nan, 1.0)}),
@@ -97,3 +102,42 @@ def test_json_round_trip_and_unknown_keys():
     assert EnvConfig.from_json(c.to_json()) == c
     with pytest.raises(ValueError, match="unknown key.*colour"):
         EnvConfig.from_dict({**c.to_dict(), "colour": "red"})
+
+
+def test_bad_boundary_rule_names_the_allowed_rules():
+    with pytest.raises(ValueError) as err:
+        EnvConfig(boundary="Reflect")
+    allowed = "allowed one of 'clip', 'once', 'reflect'"
+    assert str(err.value) == f"EnvConfig.boundary = 'Reflect' is invalid: {allowed}"
+
+
+# sha256 of EnvConfig().to_json() before EnvConfig.boundary existed: run keys hash to_dict().
+DEFAULT_JSON_SHA = "b11e35b046d1900b8f40a3d97290b4136d9d2e032d494a94c4e792e5bb894c4e"
+
+
+def test_boundary_left_out_of_to_dict_at_its_default():
+    default = EnvConfig()
+    assert set(default.to_dict()) == set(field_names()) - {"boundary"}
+    assert hashlib.sha256(default.to_json().encode()).hexdigest() == DEFAULT_JSON_SHA
+    # from_dict takes it absent or present.
+    assert EnvConfig.from_dict(default.to_dict()) == default
+    assert EnvConfig.from_dict({**default.to_dict(), "boundary": "clip"}) == default
+    for rule in ("once", "reflect"):
+        c = EnvConfig(boundary=rule)
+        assert c.to_dict()["boundary"] == rule
+        assert set(c.to_dict()) == set(field_names())
+        assert EnvConfig.from_json(c.to_json()) == c
+
+
+def test_cli_boundary_flag_lists_the_rules_and_rejects_a_bad_one(capsys):
+    parser = cli.build_parser(cli._algo_in(["train"]))
+    train = parser._subparsers._group_actions[0].choices["train"]
+    text = " ".join(train.format_help().split())
+    assert "--boundary {clip,once,reflect} one of clip, once, reflect; default clip" in text
+    assert getattr(parser.parse_args(["train", "--boundary", "once"]), "env:boundary") == "once"
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["train", "--boundary", "bounce"])
+    assert stop.value.code == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
+    allowed = "allowed one of 'clip', 'once', 'reflect'"
+    assert errors == [f"mtsearch train: error: argument --boundary: 'bounce' is invalid: {allowed}"]

@@ -115,6 +115,32 @@ def test_population_of_configs_steps_like_each_alone():
             assert r_pop[b] == r_one[0]
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_population_of_boundary_rules_steps_like_each_alone(threads):
+    # A batch with a rule other than "clip" steps all its envs in the rules' loop: its "clip"
+    # envs must still give the numbers of a batch of "clip" envs alone.
+    rules = ["clip", "once", "reflect", "clip", "reflect", "once"]
+    configs = [EnvConfig(boundary=r, max_steps=120) for r in rules]
+    pop = BatchedSearchEnv(configs, seed=list(range(6)), threads=threads)
+    alone = [BatchedSearchEnv(c, 1, seed=b) for b, c in enumerate(configs)]
+    pop.reset()
+    for env in alone:
+        env.reset()
+    rng = np.random.default_rng(5)
+    paid = np.zeros(6)
+    for _ in range(120):
+        acts = rng.integers(0, 3, (6, 3))
+        o_pop, r_pop, *_, info = pop.step(acts)
+        paid += info["reward_components"]["boundary"]
+        for b, env in enumerate(alone):
+            o_one, r_one, *_ = env.step(acts[b : b + 1])
+            np.testing.assert_array_equal(o_pop[b], o_one[0])
+            assert r_pop[b] == r_one[0]
+            np.testing.assert_array_equal(pop.heading[b], env.heading[0])
+            np.testing.assert_array_equal(pop.contact[b], env.contact[0])
+    assert (paid < 0).all()  # every env met the boundary
+
+
 def test_no_auto_reset_and_masked_reset():
     env = BatchedSearchEnv(EnvConfig(max_steps=3), 3, seed=0)
     env.reset()
@@ -214,6 +240,8 @@ def test_bad_actions(actions):
         ({"found": np.zeros(15)}, "found"),
         ({"t": 400}, "t"),
         ({"t": -1}, "t"),
+        ({"contact": np.zeros(3)}, "contact"),
+        ({"contact": np.zeros((1, 4), bool)}, "contact"),
     ],
 )
 def test_bad_set_state(kwargs, field):

@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mtsearch import EnvConfig
+from mtsearch.config import BOUNDARY_RULES
 from mtsearch.env import COMPONENTS, BatchedSearchEnv
 
 configs = st.builds(
@@ -25,6 +26,7 @@ configs = st.builds(
     target_mode=st.sampled_from([0, 1, 2, "mix"]),
     deter=st.booleans(),
     max_steps=st.integers(1, 40),
+    boundary=st.sampled_from(BOUNDARY_RULES),
 )
 
 
@@ -42,12 +44,15 @@ def test_invariants_of_random_episodes(cfg, seed, action_seed):
     for _ in range(cfg.max_steps + 2):
         was_done = env.done.copy()
         t_before = env.t.copy()
-        _, reward, term, trunc, info = env.step(rng.integers(0, 3, (2, cfg.n_agents)))
+        obs, reward, term, trunc, info = env.step(rng.integers(0, 3, (2, cfg.n_agents)))
         pos = env.agent_pos
         # Agents never leave the area.
         assert (pos[..., 0] >= 0.0).all() and (pos[..., 0] <= cfg.width).all()
         assert (pos[..., 1] >= 0.0).all() and (pos[..., 1] <= cfg.height).all()
         assert ((env.heading >= -math.pi) & (env.heading < math.pi)).all()
+        # The observed (cos φ, sin φ) is the heading's, reflected or not (SPEC §2.1 S6).
+        np.testing.assert_allclose(obs[..., 2], np.cos(env.heading), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(obs[..., 3], np.sin(env.heading), rtol=0, atol=1e-9)
         # Found counts never fall; each found target knows its step.
         now = env.found.sum(axis=1)
         assert (now >= n_found).all()

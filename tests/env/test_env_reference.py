@@ -5,6 +5,7 @@ import pytest
 from env_helpers import assert_step_equal
 
 from mtsearch import EnvConfig
+from mtsearch.config import BOUNDARY_RULES
 from mtsearch.env import BatchedSearchEnv
 from mtsearch.env.reference import ReferenceEnv
 
@@ -25,6 +26,7 @@ def _random_state(rng, cfg):
         "target_pos": targets,
         "found": rng.random(m) < 0.3,
         "t": int(rng.integers(0, cfg.max_steps)),
+        "contact": rng.random(n) < 0.5,
     }
 
 
@@ -47,8 +49,10 @@ CONFIGS = [
 ]
 
 
+@pytest.mark.parametrize("boundary", BOUNDARY_RULES)
 @pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
-def test_kernel_equals_reference_on_random_states(cfg):
+def test_kernel_equals_reference_on_random_states(cfg, boundary):
+    cfg = cfg.replace(boundary=boundary)
     rng = np.random.default_rng(7)
     seeds = [11, 12, 13]
     env = BatchedSearchEnv([cfg] * 3, seed=seeds, stream=5)
@@ -69,10 +73,15 @@ def test_kernel_equals_reference_on_random_states(cfg):
             for b, r in enumerate(refs):
                 np.testing.assert_allclose(env.state()[b], r.state(), rtol=0, atol=1e-12)
                 assert env.found_step[b].tolist() == r.found_step
+                assert env.contact[b].tolist() == r.contact
+                # The same heading, up to a turn of 2π.
+                turns = (env.heading[b] - np.array(r.heading)) / (2 * np.pi)
+                np.testing.assert_allclose(turns, np.round(turns), rtol=0, atol=1e-12)
 
 
-def test_reference_runs_a_whole_default_episode_like_the_kernel():
-    cfg = EnvConfig()
+@pytest.mark.parametrize("boundary", BOUNDARY_RULES)
+def test_reference_runs_a_whole_default_episode_like_the_kernel(boundary):
+    cfg = EnvConfig(boundary=boundary)
     env = BatchedSearchEnv(cfg, 2, seed=3)
     refs = [ReferenceEnv(cfg, 3, b) for b in range(2)]
     env.reset()

@@ -57,6 +57,121 @@ def test_boundary_clip_keeps_heading_and_costs_rp_per_agent():
     assert comps(info)["boundary"] == 0.0
 
 
+def _wall_run(boundary, steps=3):
+    """One agent driven straight into the right wall; the boundary component of each step."""
+    env = placed([(99.5, 50.0)], [0.0], boundary=boundary, **QUIET)
+    paid = [comps(step_same(env, [0])[4])["boundary"] for _ in range(steps)]
+    return env, paid
+
+
+def test_boundary_rules_on_a_wall():
+    # SPEC §2.1 S6. clip: r_p on every clipped move; once: on the first move of the contact.
+    _, paid = _wall_run("clip")
+    assert paid == [-3.0, -3.0, -3.0]
+    env, paid = _wall_run("once")
+    assert paid == [-3.0, 0.0, 0.0]
+    assert env.contact[0].tolist() == [True]
+    assert env.agent_pos[0, 0, 0] == 100.0 and env.heading[0, 0] == 0.0
+    # reflect: clipped and paid once, heading 0 reflected to π, then back inside unpaid.
+    env, paid = _wall_run("reflect")
+    assert paid == [-3.0, 0.0, 0.0]
+    assert env.heading[0, 0] == pytest.approx(-math.pi)  # π, kept in [-π, π)
+    assert env.agent_pos[0, 0] == pytest.approx((98.0, 50.0), abs=1e-12)
+
+
+def test_once_pays_again_after_leaving_and_touching_again():
+    env = placed([(99.5, 50.0)], [0.0], boundary="once", **QUIET)
+    assert [comps(step_same(env, [0])[4])["boundary"] for _ in range(2)] == [-3.0, 0.0]
+    env.set_state(heading=np.array([math.pi]))  # contact kept: set_state leaves it alone
+    assert comps(step_same(env, [0])[4])["boundary"] == 0.0  # left the wall: x = 99
+    assert env.contact[0].tolist() == [False]
+    env.set_state(agent_pos=np.array([(99.5, 50.0)]), heading=np.array([0.0]))
+    assert comps(step_same(env, [0])[4])["boundary"] == -3.0  # a new contact
+    # Each agent keeps its own flag; a new episode clears them.
+    env.reset()
+    assert not env.contact.any()
+
+
+def test_once_a_move_ending_exactly_on_the_edge_starts_a_contact():
+    # 99 + 1 = 100 exactly: not clipped, so "clip" pays nothing this step, "once" pays the
+    # contact here and not again on the clipped moves that follow.
+    for boundary, expect in (("clip", [0.0, -3.0, -3.0]), ("once", [-3.0, 0.0, 0.0])):
+        env = placed([(99.0, 50.0)], [0.0], boundary=boundary, **QUIET)
+        assert [comps(step_same(env, [0])[4])["boundary"] for _ in range(3)] == expect
+
+
+def test_once_contact_flag_is_state_that_set_state_places():
+    env = placed([(99.5, 50.0)], [0.0], boundary="once", **QUIET)
+    env.set_state(contact=np.array([True]))
+    assert comps(step_same(env, [0])[4])["boundary"] == 0.0  # already in contact
+    with pytest.raises(ValueError, match=r"BatchedSearchEnv\.set_state\.contact = "):
+        env.set_state(contact=np.array([1.0]))
+    with pytest.raises(ValueError):
+        env.contact[...] = False  # read-only
+
+
+@pytest.mark.parametrize("boundary", ["clip", "once", "reflect"])
+def test_avoidance_clip_is_no_move_for_any_boundary_rule(boundary):
+    # After the move (0.2, 51) and (1.2, 51): the push of -0.8 is clipped at x = 0, unpaid and,
+    # as the push is not a move, no contact.
+    agents = [(0.2, 50.0), (1.2, 50.0), (80.0, 20.0)]
+    env = placed(agents, [math.pi / 2] * 3, boundary=boundary, **QUIET)
+    _, _, *_, info = step_same(env, [0, 0, 0])
+    assert env.agent_pos[0, 0, 0] == 0.0
+    assert comps(info)["boundary"] == 0.0
+    assert not env.contact.any()
+    assert env.heading[0, 0] == pytest.approx(math.pi / 2)  # no reflection either
+    # Its next move out of the area is clipped and pays under every rule.
+    env.set_state(heading=np.array([math.pi, math.pi / 2, math.pi / 2]))
+    _, _, *_, info = step_same(env, [0, 0, 0])
+    assert comps(info)["boundary"] == -3.0
+
+
+@pytest.mark.parametrize(
+    ("start", "phi", "reflected"),
+    [
+        ((99.5, 50.0), math.radians(20), math.radians(160)),  # right edge: cos flips
+        ((0.5, 50.0), math.radians(160), math.radians(20)),  # left edge
+        ((50.0, 99.5), math.radians(70), math.radians(-70)),  # top edge: sin flips
+        ((50.0, 0.5), math.radians(-110), math.radians(110)),  # bottom edge
+    ],
+)
+def test_reflect_flips_the_heading_component_normal_to_the_edge(start, phi, reflected):
+    env = placed([start], [phi], boundary="reflect", **QUIET)
+    obs, _, *_, info = step_same(env, [0])
+    assert comps(info)["boundary"] == -3.0
+    assert env.heading[0, 0] == pytest.approx(reflected, abs=1e-12)
+    # The observation's (cos φ, sin φ) is the new heading's.
+    assert obs[0, 0, 2:4] == pytest.approx((math.cos(reflected), math.sin(reflected)), abs=1e-12)
+    # The position is clipped as under "clip"; the next move goes back inside, unpaid.
+    edge = env.agent_pos[0, 0].copy()
+    assert 0.0 in edge or 100.0 in edge
+    _, _, *_, info = step_same(env, [0])
+    assert comps(info)["boundary"] == 0.0
+    expect = edge + (math.cos(reflected), math.sin(reflected))
+    assert env.agent_pos[0, 0] == pytest.approx(expect, abs=1e-12)
+
+
+def test_reflect_at_a_corner_flips_both_components():
+    env = placed([(99.8, 99.8)], [math.pi / 4], boundary="reflect", **QUIET)
+    obs, _, *_, info = step_same(env, [0])
+    assert env.agent_pos[0, 0].tolist() == [100.0, 100.0]
+    assert comps(info)["boundary"] == -3.0  # one move, one r_p
+    assert env.heading[0, 0] == pytest.approx(-3 * math.pi / 4, abs=1e-12)
+    assert obs[0, 0, 2:4] == pytest.approx((-math.sqrt(0.5), -math.sqrt(0.5)), abs=1e-12)
+    _, _, *_, info = step_same(env, [0])
+    assert comps(info)["boundary"] == 0.0
+    assert env.agent_pos[0, 0] == pytest.approx((100 - math.sqrt(0.5),) * 2, abs=1e-12)
+
+
+def test_reflect_keeps_the_yaw_actions():
+    # The reflection is no yaw action (θ_max bounds Δφ only): the next turn starts from it.
+    env = placed([(99.5, 50.0)], [0.0], boundary="reflect", **QUIET)
+    step_same(env, [0])
+    step_same(env, [1])  # π + 20° reads as -160°
+    assert env.heading[0, 0] == pytest.approx(math.radians(-160), abs=1e-12)
+
+
 def test_avoidance_push_values():
     # After the move: (50, 51) and (52, 51), d = 2 in [R_s, D_a): push 0.8·(±2, 0)/4 = ±0.4.
     env = placed([(50.0, 50.0), (52.0, 50.0), (80.0, 20.0)], [math.pi / 2] * 3, **QUIET)
