@@ -470,3 +470,45 @@ def plot_diagnostics(profile, store: RunStore, stage: str, path: Path, seeds=Non
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+WHY = """Under SPEC's reading, the action of Algorithm 2 is the argmax of the perturbed
+preference ω₂·p + (1 − ω₂)·λ, the loss is Eq. 19's −G_t·log p(a_t), and almost every return
+G_t of the search task is negative: the movement cost and the boundary penalty outweigh the
+odor and the finds on nearly every step. An action that is not sampled from p gives a gradient
+that is not the policy gradient: each update lowers the log-probability of the action just
+taken, whatever it was, so the learner pushes every action down in turn and p drifts to
+uniform. Its greedy play is then decided by ties among near-equal preferences. Three pieces of
+evidence, each measured by the code:
+
+- **The diagnostics** of every new run (the screen's default row below, and the figures of the
+  readings notebook): the share of steps with G_t > 0 stays near zero and the policy entropy
+  climbs to ln 3.
+- **The stored paper-scale runs**: the final-policy entropy of every stored REINFORCE run of
+  §5.2–5.4, computed from its weights (table below).
+- **The bandit**: the same selector, loss and optimiser on 3 arms. With all-negative rewards
+  the argmax reading ends uniform; with all-positive rewards it locks onto whichever arm it
+  happened to favour; sampling the action (S1) learns the best arm from the same negative
+  rewards. Centring the returns with the argmax kept (S5) stalls once the preference's argmax
+  no longer varies, since an argmax stops exploring."""
+
+
+def report_markdown(data: Mapping[str, Any] | None) -> str:
+    """The report's section on why improved REINFORCE misses Table 3, and the verdict."""
+    parts = [
+        WHY,
+        "**Verdict on the headline claim.** " + readings_summary(data),
+        "### The pre-registered readings study",
+        readings_markdown(data),
+        "### Final-policy entropy of the stored REINFORCE runs",
+        entropy_markdown(data),
+        "### The bandit",
+        bandit_markdown(data) or "No bandit record under this profile.\n",
+    ]
+    if data is not None and data.get("reached"):
+        parts.insert(
+            2,
+            "The reading(s) named above were selected after seeing the paper's numbers; SPEC's "
+            "reading stays the default of every table in this report.",
+        )
+    return "\n\n".join(parts)

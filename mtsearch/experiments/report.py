@@ -17,6 +17,8 @@ from mtsearch.experiments.bands import (
     load_deviations,
 )
 from mtsearch.experiments.grids import MODEL_NOTEBOOKS, RUNNABLE, SECTIONS, get_profile
+from mtsearch.experiments.readings_study import load_readings, readings_summary
+from mtsearch.experiments.readings_study import report_markdown as readings_report
 from mtsearch.experiments.sensitivity import (
     load_sensitivity,
     sensitivity_markdown,
@@ -248,6 +250,8 @@ def build_report(
     sens = load_sensitivity(results_dir, profile)
     lines += ["## The claims of issue 6", "", issue_claims_markdown(all_checks, sections), ""]
     lines += [sensitivity_summary(sens), ""]
+    study = load_readings(results_dir, profile)
+    lines += [readings_summary(study), ""]
     lines += model_markdown(results_dir)
     for sec in SECTIONS:
         lines += [f"## {TITLES[sec]}", ""]
@@ -301,6 +305,8 @@ def build_report(
                         "",
                     ]
             lines.append("")
+    lines += ["## Why the improved REINFORCE misses Table 3 under SPEC's reading", ""]
+    lines.append(readings_report(study))
     lines += ["## Sensitivity to the readings of SPEC §1–3 (Table 3)", ""]
     lines.append(sensitivity_markdown(sens))
     lines += ["## Recorded deviations", ""]
@@ -376,4 +382,9 @@ def summary_rows(
     if sens is not None:
         state = "shift reported" if sens["full"]["shifts"] else "full budget not run"
         rows.append(["sensitivity", "selected readings", "", ", ".join(sens["selected"]), state])
+    study = load_readings(Path(results_dir), profile)
+    if study is not None:
+        reached = ", ".join(study.get("reached", [])) or "none"
+        state = "full budget run" if study["full"] else "full budget not run"
+        rows.append(["readings", "reach Table 3 ω₂ = 0.95", "", reached, state])
     return rows
