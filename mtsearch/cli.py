@@ -566,41 +566,24 @@ def _episodes(spec: RunSpec) -> int:
     return int(spec.algo_config.get("episodes", 0))
 
 
-class _Progress:
-    """tqdm bar over all episodes, callable as the trainers' progress(n_episodes)."""
-
-    def __init__(self, total: int) -> None:
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=total or None, unit="ep", smoothing=0.05, dynamic_ncols=True)
-
-    def __call__(self, n: int = 1) -> None:
-        self.bar.update(n)
-
-    update = __call__
-
-    def write(self, text: str) -> None:
-        self.bar.write(text)
-
-    def close(self) -> None:
-        self.bar.close()
-
-
 def _train_specs(algorithm: Any, todo: list[RunSpec], store: RunStore, args) -> None:
     """In process: save each run as its trainer yields it. With workers or a scheduler: the
     pipeline's executor (mtsearch.experiments.executor), which saves each finished task."""
     from mtsearch.algos.partial import discard_partial
     from mtsearch.experiments.executor import (
         ExecutorError,
+        TrainingProgress,
         partial_dir,
         resume_options,
         run_specs,
         scheduler_address,
     )
 
-    progress = _Progress(sum(_episodes(s) for s in todo))
+    local = scheduler_address(args.scheduler) is None
+    progress = TrainingProgress(sum(_episodes(s) for s in todo), warm_up=local)
+    progress.begin()
     try:
-        if args.workers == 1 and scheduler_address(args.scheduler) is None:
+        if args.workers == 1 and local:
             resume = resume_options(algorithm, partial_dir(store))
             for population in _populations(algorithm, todo):
                 results = algorithm.train(
@@ -628,7 +611,7 @@ def _train_specs(algorithm: Any, todo: list[RunSpec], store: RunStore, args) -> 
         progress.close()
 
 
-def _save(store: RunStore, result: RunResult, progress: _Progress) -> None:
+def _save(store: RunStore, result: RunResult, progress: Any) -> None:
     store.save(result)
     succ = result.metrics.get("paper", {}).get("succ", math.nan)
     progress.write(f"saved {result.spec.name} (seed {result.spec.seed}, paper succ {succ:.2f}%)")

@@ -17,10 +17,13 @@ import multiprocessing
 import os
 import queue as queue_mod
 import sys
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
+
+from tqdm.auto import tqdm
 
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
@@ -43,6 +46,69 @@ Trainer = Callable[..., Iterable[RunResult]]
 
 class ExecutorError(RuntimeError):
     """Some tasks failed; the runs of the other tasks are stored."""
+
+
+class TrainingProgress:
+    """tqdm bar over training episodes, callable as the trainers' progress(n_episodes).
+
+    Until a training call first reports episodes, numba compiles the kernels (a minute on a
+    cold cache), which a bar shows as 0 % with an ETA of the whole budget at that pace. With
+    warm_up that phase is a step of its own: a line when training begins, one with its time at
+    the first report, and only then the bar, whose rate and ETA count training alone. (Dask
+    reports whole tasks only, so its callers start the bar at once.)
+    """
+
+    def __init__(self, total: int, warm_up: bool = True, **bar_options: Any) -> None:
+        self.total, self.postfix = total, ""
+        self.options = {"unit": "ep", "smoothing": 0.05, "dynamic_ncols": True, **bar_options}
+        self.bar = None if warm_up else self._new_bar(0)
+        self.warm_up_t0: float | None = None
+
+    def begin(self) -> None:
+        """A training call starts; until the first report, its time is the warm-up's."""
+        if self.bar is not None or not self.total:
+            return
+        if self.warm_up_t0 is None:
+            tqdm.write("warm-up: compiling kernels (numba, first call) ...", file=sys.stderr)
+        self.warm_up_t0 = time.perf_counter()
+
+    def __call__(self, n: int = 1) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+            return
+        if self.warm_up_t0 is not None:
+            took = time.perf_counter() - self.warm_up_t0
+            tqdm.write(f"warm-up: done in {took:.1f} s", file=sys.stderr)
+        self.bar = self._new_bar(n)
+
+    update = __call__
+
+    def _new_bar(self, initial: int) -> Any:
+        bar = tqdm(total=self.total or None, initial=initial, **self.options)
+        if self.postfix:
+            bar.set_postfix_str(self.postfix)
+        return bar
+
+    def grow(self, n: int) -> None:
+        self.total += n
+        if self.bar is not None:
+            self.bar.total = self.total
+            self.bar.refresh()
+
+    def set_postfix_str(self, text: str) -> None:
+        """The current step: on the bar, or as a line of its own while there is none."""
+        self.postfix = text
+        if self.bar is not None:
+            self.bar.set_postfix_str(text)
+        else:
+            tqdm.write(text, file=sys.stderr)
+
+    def write(self, text: str) -> None:
+        tqdm.write(text)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def train_population(

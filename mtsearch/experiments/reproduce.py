@@ -18,7 +18,12 @@ from typing import Any, TextIO
 from jupyter_client import AsyncKernelManager
 
 from mtsearch.experiments import readings_study, sensitivity
-from mtsearch.experiments.executor import check_scheduler, run_specs, scheduler_address
+from mtsearch.experiments.executor import (
+    TrainingProgress,
+    check_scheduler,
+    run_specs,
+    scheduler_address,
+)
 from mtsearch.experiments.grids import (
     MODEL_NOTEBOOKS,
     MODEL_SECTIONS,
@@ -267,8 +272,6 @@ def _write_json(path: Path, data: Any) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     profile = get_profile(args.profile)
     sections = sections_of(args.section)
     results_dir = Path(args.results_dir or default_results_dir(args.profile)).resolve()
@@ -289,7 +292,7 @@ def main(args: argparse.Namespace) -> int:
         f"profile {profile.name}: {len(missing)} runs to train into {store.root} "
         f"({'dask ' + address if address else f'{args.workers} local worker(s)'})"
     )
-    bar = tqdm(total=total, unit="ep", desc="training", dynamic_ncols=True, smoothing=0.05)
+    bar = TrainingProgress(total, warm_up=address is None, desc="training")
     machine = f"{platform.machine()} {os.cpu_count()} cpus, {platform.platform()}"
     try:
         for sec in sections:
@@ -308,14 +311,14 @@ def main(args: argparse.Namespace) -> int:
             base = read_timings(timings_path).get(sec, {})
             t0 = time.perf_counter()
             clock = _TrainClock(timings_path, sec, base.get("train_s", 0.0), t0, bar.update)
+            bar.begin()
             if sec in STUDIES:
 
                 def grow(stage_b):
                     # Stage (b) is known only once stage (a) is stored: extend the bar then.
                     new = [s for s in stage_b if s.key not in counted and not store.has(s)]
                     counted.update(s.key for s in new)
-                    bar.total += sum(int(s.algo_config.get("episodes", 1)) for s in new)
-                    bar.refresh()
+                    bar.grow(sum(int(s.algo_config.get("episodes", 1)) for s in new))
 
                 _, trained = sensitivity.train_sensitivity(
                     profile,

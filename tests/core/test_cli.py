@@ -628,3 +628,32 @@ def test_notebook_run_keeps_the_kernel_quiet_but_its_errors(tmp_path, capfd):
     err = capfd.readouterr().err
     assert "without encryption" not in err and "KeyboardInterrupt" not in err
     assert "kernel says 7" in err or "kernel says 7" in (tmp_path / "out.ipynb").read_text()
+
+
+def test_train_reports_the_warm_up_before_the_training_bar(tmp_path, capsys, fake, monkeypatch):
+    real = fake.train
+
+    def slow_first_call(specs, device="cpu", progress=None):
+        time.sleep(0.2)  # numba compiling on the first call
+        yield from real(specs, device, progress)
+
+    monkeypatch.setattr(fake, "train", slow_first_call)
+    code, _, err = train(tmp_path, capsys, "--seeds", "0-1", "--episodes", "5")
+    assert code == 0, err
+    start = err.index("warm-up: compiling kernels")
+    done = re.search(r"warm-up: done in (\d+\.\d) s", err)
+    assert done and float(done.group(1)) >= 0.2
+    assert start < done.start() < err.index("10/10")
+
+
+def test_progress_without_warm_up_starts_the_bar_at_once(capsys):
+    from mtsearch.experiments.executor import TrainingProgress
+
+    progress = TrainingProgress(4, warm_up=False)
+    progress.begin()
+    progress(1)
+    progress.grow(2)
+    progress(5)
+    progress.close()
+    err = capsys.readouterr().err
+    assert "warm-up" not in err and "6/6" in err
