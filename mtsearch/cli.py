@@ -191,11 +191,7 @@ def _reproduce(module: Any, args: argparse.Namespace, parser: argparse.ArgumentP
     """The pipeline, with its input errors (corrupt result files, failed tasks) as one line."""
     from mtsearch.experiments.executor import ExecutorError
 
-    _check_scheduler(parser, getattr(args, "scheduler", None))
-    if hasattr(args, "results_dir"):
-        results = _results_dir(args)
-        for folder in (results, results / "runs"):
-            _check_writable(parser, "--results-dir", folder)
+    _check_reproduce_args(parser, args)
     try:
         return module.main(args) or 0
     except (ValueError, ExecutorError) as err:
@@ -208,6 +204,21 @@ def _reproduce(module: Any, args: argparse.Namespace, parser: argparse.ArgumentP
             file=sys.stderr,
         )
         return 130
+
+
+def _check_reproduce_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """What the pipeline would find out only after some work: a dead scheduler, a GPU this
+    machine lacks (its own --device check knows no GPU count), an unwritable results folder."""
+    _check_scheduler(parser, getattr(args, "scheduler", None))
+    if hasattr(args, "device"):
+        try:
+            _device(args.device)
+        except argparse.ArgumentTypeError as err:
+            parser.error(f"argument --device: {err}")
+    if hasattr(args, "results_dir"):
+        results = _results_dir(args)
+        for folder in (results, results / "runs"):
+            _check_writable(parser, "--results-dir", folder)
 
 
 def _algo_in(argv: list[str]) -> str | None:

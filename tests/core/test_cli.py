@@ -657,3 +657,22 @@ def test_progress_without_warm_up_starts_the_bar_at_once(capsys):
     progress.close()
     err = capsys.readouterr().err
     assert "warm-up" not in err and "6/6" in err
+
+
+def test_reproduce_device_needs_a_gpu_this_machine_has(monkeypatch, capsys):
+    import torch
+
+    calls = []
+    module = types.ModuleType("mtsearch.experiments.reproduce")
+    module.add_arguments = lambda p: p.add_argument("--device", default="cpu")
+    module.main = lambda args: calls.append(args) or 0
+    import mtsearch.experiments
+
+    monkeypatch.setitem(sys.modules, "mtsearch.experiments.reproduce", module)
+    monkeypatch.setattr(mtsearch.experiments, "reproduce", module, raising=False)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    code, _, err = run_main(["reproduce", "--device", "cuda:7"], capsys)
+    assert code == 2 and "argument --device: 'cuda:7' is invalid: allowed cpu, cuda, cuda:0" in err
+    assert calls == []
+    assert run_main(["reproduce", "--device", "cuda:0"], capsys)[0] == 0 and len(calls) == 1
