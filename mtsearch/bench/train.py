@@ -31,10 +31,14 @@ CHECKPOINTS = 51
 FINAL_EPISODES = 500
 
 
-def _engine_rate(k: int, episodes: int) -> tuple[float, float]:
+# SPEC §2.1 S1 on-policy: the action sampled from Eq. 21's score, the loss on its log q.
+SAMPLED = {"preference_action": "sample", "log_prob": "behaviour"}
+
+
+def _engine_rate(k: int, episodes: int, **readings) -> tuple[float, float]:
     """Training episodes per wall second and per CPU second of a K-run population."""
     env = EnvConfig()
-    cfg = ReinforceConfig(episodes=episodes + 1, checkpoints=2)
+    cfg = ReinforceConfig(episodes=episodes + 1, checkpoints=2, **readings)
     tr = PopulationTrainer([env] * k, [cfg] * k, list(range(k)))
     tr._episode(0)
     start, cpu = time.perf_counter(), time.process_time()
@@ -118,6 +122,7 @@ def run(
         rate_1, cpu_1 = _engine_rate(1, episodes_small)
         rate_m, cpu_m = _engine_rate(k_mid, episodes_big)
         rate_k, cpu_k = _engine_rate(k_big, episodes_big)
+        rate_s, _ = _engine_rate(k_mid, episodes_big, **SAMPLED)
         naive = _naive_rate(episodes_naive)
         eval_rate = _eval_rate(episodes_eval)
     finally:
@@ -136,6 +141,8 @@ def run(
         ["train episodes/s, K=1", rate_1, "1/s"],
         [f"train episodes/s, K={k_mid}", rate_m, "1/s"],
         [f"train episodes/s, K={k_big}", rate_k, "1/s"],
+        [f"train episodes/s, K={k_mid}, S1 sampled score + log q", rate_s, "1/s"],
+        [f"ratio S1 sampled / argmax, K={k_mid}", rate_s / rate_m, "x"],
         ["naive trainer episodes/s", naive, "1/s"],
         ["ratio K=1 / naive", rate_1 / naive, "x"],
         [f"ratio K={k_mid} / naive", rate_m / naive, "x"],
@@ -155,6 +162,7 @@ def run(
             f"K={k_mid}": rate_m,
             f"K={k_big}": rate_k,
             "naive": naive,
+            f"K={k_mid}, S1 sampled": rate_s,
         },
         "episodes_per_cpu_s": {"K=1": cpu_1, f"K={k_mid}": cpu_m, f"K={k_big}": cpu_k},
         "ratio": {

@@ -9,7 +9,8 @@ from mtsearch.bench.train import CHECKPOINTS, FINAL_EPISODES, PAPER_EPISODES, PA
 def test_bench_train_smoke():
     r = run(k_big=2, k_mid=1, episodes_small=1, episodes_big=1, episodes_naive=1, episodes_eval=4)
     rates = r["episodes_per_s"]
-    assert {"K=1", "K=2", "naive"} <= set(rates) and all(v > 0 for v in rates.values())
+    assert {"K=1", "K=2", "naive", "K=1, S1 sampled"} <= set(rates)
+    assert all(v > 0 for v in rates.values())
     assert r["ratio"]["K=2"] == pytest.approx(rates["K=2"] / rates["naive"])
     p = r["projection"]
     k = p["population_size"]
