@@ -476,12 +476,12 @@ def help_blocks(argv, capsys, monkeypatch) -> dict[str, str]:
     return blocks
 
 
-@pytest.mark.parametrize("argv", [["train"], ["train", "--algo", "qmix"], ["reproduce"]])
+@pytest.mark.parametrize("argv", [["train"], ["train", "--algo", "qmix"], ["reproduce"], ["show"]])
 def test_help_shows_every_default_and_every_choice(argv, capsys, monkeypatch):
     blocks = help_blocks(argv, capsys, monkeypatch)
     parser = cli.build_parser(cli._algo_in(argv), with_reproduce=argv[0] == "reproduce")
     sub = parser._subparsers._group_actions[0].choices[argv[0]]
-    assert len(blocks) == len(sub._actions) > 5
+    assert len(blocks) == len([a for a in sub._actions if a.option_strings]) > 1
     for flag, text in blocks.items():
         if flag != "-h":
             assert "default" in text, text
