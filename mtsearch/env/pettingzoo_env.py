@@ -20,6 +20,11 @@ class SearchParallelEnv(ParallelEnv):
 
     reset(seed=s) starts the episode stream (s, 0) anew; reset() continues the current one.
     All agents finish together (all targets found, or T_max).
+
+    Observations and state are BatchedSearchEnv's clipped to [-1, 1]: the kernels keep
+    (cos φ, sin φ) by the angle-sum rule, whose rounding drifts a few ulp past ±1; the clip
+    moves only those entries (the others lie in [-1, 1] already), by that much, and leaves
+    the trainers' numbers alone.
     """
 
     metadata = {
@@ -93,10 +98,11 @@ class SearchParallelEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        obs = np.clip(obs, -1.0, 1.0)
         return {a: obs[i].copy() for i, a in enumerate(self.possible_agents)}
 
     def state(self) -> np.ndarray:
-        return self._env.state()[0]
+        return np.clip(self._env.state()[0], -1.0, 1.0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test
+from pettingzoo.test import api_test, parallel_api_test
+from pettingzoo.utils import parallel_to_aec
 
 from mtsearch import EnvConfig
 from mtsearch.env import BatchedSearchEnv, parallel_env
@@ -10,6 +11,12 @@ from mtsearch.env import BatchedSearchEnv, parallel_env
 
 def test_parallel_api_test_passes():
     parallel_api_test(parallel_env(EnvConfig(max_steps=60)), num_cycles=100)
+
+
+def test_aec_api_test_passes():
+    # The AEC test checks every observation against its Box: cos φ and sin φ, kept by the
+    # angle-sum rule, drift past ±1 by a few ulp within tens of steps.
+    api_test(parallel_to_aec(parallel_env(EnvConfig(max_steps=60))), num_cycles=100)
 
 
 def test_spaces_contain_observations():
@@ -50,10 +57,17 @@ def test_same_episode_as_batched_env():
     obs, _ = env.reset()
     batched = BatchedSearchEnv(EnvConfig(), 1, seed=3)
     np.testing.assert_array_equal(np.stack(list(obs.values())), batched.reset()[0])
-    obs, rew, *_ = env.step({a: 1 for a in env.agents})
-    b_obs, b_rew, *_ = batched.step(np.ones((1, 3), np.int64))
-    np.testing.assert_array_equal(np.stack(list(obs.values())), b_obs[0])
-    assert rew["agent_2"] == b_rew[0]
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        acts = rng.integers(0, 3, (1, 3))
+        obs, rew, *_ = env.step(dict(zip(env.agents, acts[0].tolist(), strict=True)))
+        b_obs, b_rew, *_ = batched.step(acts)
+        # The same numbers but for the clip to the Box, which moves (cos φ, sin φ) by ulp.
+        seen = np.stack(list(obs.values()))
+        np.testing.assert_array_equal(seen, np.clip(b_obs[0], -1.0, 1.0))
+        np.testing.assert_allclose(seen, b_obs[0], rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(env.state(), np.clip(batched.state()[0], -1.0, 1.0))
+        assert rew["agent_2"] == b_rew[0]
 
 
 def test_rgb_array_render():

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from mtsearch import EnvConfig
 from mtsearch.config import BOUNDARY_RULES
-from mtsearch.env import COMPONENTS, BatchedSearchEnv
+from mtsearch.env import COMPONENTS, BatchedSearchEnv, parallel_env
 
 configs = st.builds(
     EnvConfig,
@@ -68,3 +68,22 @@ def test_invariants_of_random_episodes(cfg, seed, action_seed):
         np.testing.assert_array_equal(env.done, term | trunc)
     assert env.done.all()
     assert (env.t <= cfg.max_steps).all()
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    cfg=configs,
+    seed=st.integers(0, 2**63 - 1),
+    action_seed=st.integers(0, 2**32 - 1),
+)
+def test_pettingzoo_observations_and_state_lie_in_their_spaces(cfg, seed, action_seed):
+    env = parallel_env(cfg, seed=seed)
+    obs, _ = env.reset()
+    rng = np.random.default_rng(action_seed)
+    while True:
+        for agent, o in obs.items():
+            assert env.observation_space(agent).contains(o), (agent, o)
+        assert env.state_space.contains(env.state())
+        if not env.agents:
+            break
+        obs, *_ = env.step({a: int(rng.integers(cfg.n_actions)) for a in env.agents})
