@@ -10,10 +10,11 @@ ALGOS ?=
 
 .PHONY: test reproduce bench lab lint clean-venv
 
-$(STAMP): environment/requirements.txt
+$(STAMP): environment/requirements.txt environment/requirements-nodeps.txt
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mtsearch needs Python 3.11 (set PYTHON=...)"; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet -r environment/requirements.txt
+	$(PY) -m pip install --quiet --no-deps -r environment/requirements-nodeps.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)

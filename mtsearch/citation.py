@@ -1,4 +1,6 @@
-"""Validate CITATION.cff against the CFF 1.2.0 JSON schema (kept in the package: CI is offline).
+"""Validate CITATION.cff against the CFF 1.2.0 JSON schema, the one the CFF project's own
+validator `cffconvert` ships (installed without its dependencies, which pin an older jsonschema:
+only its schema file is read, never its code).
 
 `python -m mtsearch.citation CITATION.cff` exits 2 with one line per problem, each naming the
 field.
@@ -10,7 +12,7 @@ import functools
 import json
 import re
 import sys
-from importlib import resources
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +20,7 @@ import jsonschema
 import yaml
 from jsonschema.exceptions import ValidationError
 
-SCHEMA = "cff-1.2.0.schema.json"  # see mtsearch/data/README.md for its source and licence
+SCHEMA = "cffconvert/schemas/1.2.0/schema.json"  # in the cffconvert distribution; CC-BY-4.0
 
 
 class _Loader(yaml.SafeLoader):
@@ -38,7 +40,9 @@ def load(path: str | Path) -> Any:
 
 @functools.cache
 def schema() -> dict[str, Any]:
-    return json.loads(resources.files("mtsearch").joinpath("data", SCHEMA).read_text("utf-8"))
+    # Located through the distribution's file list: importing cffconvert would need its own
+    # (older) jsonschema.
+    return json.loads(Path(metadata.distribution("cffconvert").locate_file(SCHEMA)).read_text())
 
 
 def validate(data: object) -> list[str]:
