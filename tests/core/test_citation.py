@@ -19,7 +19,7 @@ def test_repository_citation_is_valid_and_names_the_paper():
     assert "action preference selection strategy" in ref["title"]
 
 
-def test_the_schema_is_the_official_cff_1_2_0_schema_kept_in_the_package():
+def test_the_schema_is_the_official_cff_1_2_0_schema():
     schema = citation.schema()
     assert schema["$id"] == "https://citation-file-format.github.io/1.2.0/schema.json"
     assert schema["required"] == ["authors", "cff-version", "message", "title"]
