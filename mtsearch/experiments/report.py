@@ -11,7 +11,6 @@ from typing import Any
 from mtsearch.experiments import conciseness, references
 from mtsearch.experiments.bands import (
     CANNOT_JUDGE,
-    DEVIATION_FIELDS,
     NOT_REPRODUCED,
     REPRODUCED,
     load_deviations,
@@ -203,6 +202,7 @@ def build_report(
     prof = get_profile(profile)
     sections = load_sections(results_dir, profile)
     deviations = load_deviations(deviations_path or results_dir / "deviations.json")
+    reasons = reason_ids(deviations)
     lines = ["# Reproduction report: Wang & Fang, §5", ""]
     lines.append(
         f"Profile **{profile}**: M_e = {prof.episodes} episodes, T_max = {prof.max_steps}, "
@@ -268,7 +268,8 @@ def build_report(
         for c in data["checks"]:
             c = dict(c)
             if c["id"] in deviations:
-                c["detail"] = f"{c['detail']} — recorded deviation: {deviations[c['id']]['reason']}"
+                rid = reasons[deviations[c["id"]]["reason"]]
+                c["detail"] = f"{c['detail']} — recorded deviation {_cite(rid)}"
             checks.append(c)
         not_run, training = data.get("not_run", []), data.get("training", {})
         lines.append(section_markdown(sec, data["cells"], checks, paper, not_run, training))
@@ -310,17 +311,61 @@ def build_report(
     lines += ["## Sensitivity to the readings of SPEC §1–3 (Table 3)", ""]
     lines.append(sensitivity_markdown(sens))
     lines += ["## Recorded deviations", ""]
-    if deviations:
-        lines.append("| claim | paper | ours | CI | reason | evidence |")
-        lines.append("|---|---|---|---|---|---|")
-        for d in deviations.values():
-            lines.append("| " + " | ".join(str(d[k]) for k in DEVIATION_FIELDS) + " |")
-    else:
-        lines.append("None recorded (results/deviations.json is empty).")
-    lines.append("")
+    lines += deviations_markdown(deviations, reasons)
     if timings:
         lines += _timings_table(timings)
     return "\n".join(lines)
+
+
+def reason_ids(deviations: Mapping[str, Mapping[str, Any]]) -> dict[str, str]:
+    """Reason text -> D1, D2, … by first use in deviations.json's record order. Many checks
+    share one reason; the deviations tool only appends records and revises texts in place, so
+    a reason keeps its id as records arrive."""
+    ids: dict[str, str] = {}
+    for rec in deviations.values():
+        ids.setdefault(rec["reason"], f"D{len(ids) + 1}")
+    return ids
+
+
+def _cite(rid: str) -> str:
+    return f"[{rid}](#deviation-reasons)"  # GitHub's anchor of the heading below
+
+
+def _rounded(value: Any) -> str:
+    """A record's number or list of numbers at two decimals (the checks store full floats)."""
+    if isinstance(value, float):
+        return f"{value:.2f}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_rounded(v) for v in value) + "]"
+    return str(value)
+
+
+def deviations_markdown(
+    deviations: Mapping[str, Mapping[str, Any]], reasons: Mapping[str, str]
+) -> list[str]:
+    """One row per recorded check citing its reason's id, then each reason and its evidence
+    once."""
+    if not deviations:
+        return ["None recorded (results/deviations.json is empty).", ""]
+    lines = [
+        "Each failing check names the id of its reason; the reasons and their evidence follow "
+        "the table.",
+        "",
+        "| claim | paper | ours | CI | reason |",
+        "|---|---|---|---|---|",
+    ]
+    for d in deviations.values():
+        cols = [d["claim"], *(_rounded(d[k]) for k in ("paper", "ours", "ci"))]
+        lines.append("| " + " | ".join([*cols, _cite(reasons[d["reason"]])]) + " |")
+    lines += ["", "### Deviation reasons", ""]
+    for text, rid in reasons.items():
+        recs = [d for d in deviations.values() if d["reason"] == text]
+        evidence = "; ".join(dict.fromkeys(d["evidence"] for d in recs))
+        n = len(recs)
+        lines.append(
+            f"- **{rid}** ({n} check{'s' if n > 1 else ''}): {text} *Evidence:* {evidence}"
+        )
+    return [*lines, ""]
 
 
 def _timings_table(timings: Mapping[str, Any]) -> list[str]:

@@ -121,11 +121,11 @@ def test_report_covers_every_section(fake_results, tmp_path):
         assert f"## {title}" in text
     assert "Not run under this profile" in text  # 5.2.3 and 5.4
     assert "| 5.2.3 | – | – | – | not run under this profile" in text
-    assert "recorded deviation: fake reason" in text
+    assert "recorded deviation [D1](#deviation-reasons)" in text
     assert (
-        "| 5.2.1-best-distributed-succ | 69.41 | 1.0 | [0, 2] | fake reason | fake evidence |"
-        in text
+        "| 5.2.1-best-distributed-succ | 69.41 | 1.00 | [0, 2] | [D1](#deviation-reasons) |" in text
     )
+    assert "- **D1** (1 check): fake reason *Evidence:* fake evidence" in text
     assert "![fig8](5.2.1/figures/fig8.png)" in text
     assert "| 5.2.1 | 50 of 50 | 2.00 | 12.5 | 4.00 | 2 |" in text
     assert "| 5.4 | 3 | 0.50 (incl. an unfinished call) | 0.0 | — | — |" in text
@@ -141,6 +141,40 @@ def test_report_covers_every_section(fake_results, tmp_path):
     line = next(ln for ln in text.splitlines() if ln.startswith("| all |"))
     expected = [counts.count(v) for v in ("reproduced", "not reproduced", "cannot be judged")]
     assert line == f"| all | {expected[0]} | {expected[1]} | {expected[2]} |  |"
+
+
+def test_each_deviation_reason_is_stated_once_and_cited_by_id(fake_results, tmp_path):
+    root, _ = fake_results
+    long_a, long_b = "reason A " + "a" * 800, "reason B " + "b" * 800
+    recs = [
+        ("5.2.1-best-distributed-succ", long_a, "runs of A"),
+        ("5.2.1-best-distributed-jstar", long_b, "runs of B"),
+        ("5.2.1-best-centralized-succ", long_a, "runs of A"),
+        ("table2[x].succ", long_a, "runs of A"),
+    ]
+    dev = tmp_path / "deviations.json"
+    dev.write_text(
+        json.dumps(
+            [
+                {"claim": c, "paper": 1.0, "ours": 0.123456, "ci": [0.0, 0.2468], "reason": r}
+                | {"evidence": e}
+                for c, r, e in recs
+            ]
+        )
+    )
+    text = build_report(root, "quick", deviations_path=dev)
+    assert text.count(long_a) == 1 and text.count(long_b) == 1
+    assert text.count("runs of A") == 1 and text.count("runs of B") == 1
+    assert f"- **D1** (3 checks): {long_a} *Evidence:* runs of A" in text
+    assert f"- **D2** (1 check): {long_b} *Evidence:* runs of B" in text
+    for claim, reason, _ in recs:
+        rid = "D1" if reason == long_a else "D2"
+        row = f"| {claim} | 1.00 | 0.12 | [0.00, 0.25] | [{rid}](#deviation-reasons) |"
+        assert row in text.splitlines()
+    # the section's claim tables cite the id after the check's own detail
+    section = text.split("## §5.2.1")[1].split("\n## ")[0]
+    assert section.count("recorded deviation [D1](#deviation-reasons)") == 2
+    assert section.count("recorded deviation [D2](#deviation-reasons)") == 1
 
 
 def test_paper_profile_report_has_no_quick_warning(fake_results, tmp_path):
