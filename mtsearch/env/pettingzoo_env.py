@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -9,10 +10,18 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from mtsearch.config import EnvConfig
-from mtsearch.env.batched import BatchedSearchEnv
+from mtsearch.env.batched import BatchedSearchEnv, _is_int
 from mtsearch.env.viewer import render_frame
 
 RENDER_MODES = ("rgb_array",)
+
+
+def _bad(field: str, value: Any, allowed: str) -> ValueError:
+    """BatchedSearchEnv's error phrasing, for parallel_env's own input."""
+    shown = repr(value)
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    return ValueError(f"parallel_env.{field} = {shown} is invalid: allowed {allowed}")
 
 
 class SearchParallelEnv(ParallelEnv):
@@ -37,9 +46,7 @@ class SearchParallelEnv(ParallelEnv):
         self, config: EnvConfig | None = None, seed: int = 0, render_mode: str | None = None
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(
-                f"parallel_env.render_mode = {render_mode!r} is invalid: allowed None, 'rgb_array'"
-            )
+            raise _bad("render_mode", render_mode, "None, 'rgb_array'")
         self.config = config if config is not None else EnvConfig()
         self.render_mode = render_mode
         self.possible_agents = [f"agent_{i}" for i in range(self.config.n_agents)]
@@ -73,14 +80,7 @@ class SearchParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise RuntimeError("parallel_env.step called on a finished episode; call reset()")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(
-                f"parallel_env.step.actions = {sorted(actions)!r} is invalid: "
-                f"allowed a dict with an action for every live agent (missing {missing})"
-            )
-        acts = np.array([[int(actions[a]) for a in self.possible_agents]], dtype=np.int64)
-        obs, reward, term, trunc, info = self._env.step(acts)
+        obs, reward, term, trunc, info = self._env.step(self._actions(actions))
         self._trail.append(self._env.agent_pos[0].copy())
         r = float(reward[0])
         comps = {k: float(v[0]) for k, v in info["reward_components"].items()}
@@ -96,6 +96,38 @@ class SearchParallelEnv(ParallelEnv):
         if term[0] or trunc[0]:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
+
+    def _actions(self, actions: Any) -> np.ndarray:
+        """The [1, N] action array of a step's dict, or one ValueError naming the bad entry
+        (checked here, before the batched env, whose message would be about its own array)."""
+        if not isinstance(actions, Mapping):
+            raise _bad("step.actions", actions, "a dict agent -> action")
+        for a in actions:
+            if a not in self.agents:
+                raise _bad(
+                    f"step.actions[{a!r}]", actions[a], f"keys that are live agents, {self.agents}"
+                )
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            # The parallel API's step takes one action per live agent (the AEC wrapper sends a
+            # full dict too); no default action is made up for the others.
+            raise _bad(
+                "step.actions",
+                sorted(actions),
+                f"a dict in which every live agent acts (missing {missing})",
+            )
+        n = self.config.n_actions
+        allowed = f"an integer in [0, {n - 1}] (int or numpy integer; not bool)"
+        acts = np.empty((1, len(self.possible_agents)), dtype=np.int64)
+        for i, a in enumerate(self.possible_agents):
+            act = actions[a]
+            # 0-d integer arrays pass as gymnasium's Discrete.contains lets them.
+            if isinstance(act, np.ndarray) and act.shape == ():
+                act = act[()]
+            if not _is_int(act) or not 0 <= act < n:
+                raise _bad(f"step.actions[{a!r}]", actions[a], allowed)
+            acts[0, i] = act
+        return acts
 
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         obs = np.clip(obs, -1.0, 1.0)

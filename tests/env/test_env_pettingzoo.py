@@ -88,5 +88,40 @@ def test_bad_render_mode_and_missing_actions():
         parallel_env(render_mode="human")
     env = parallel_env()
     env.reset()
-    with pytest.raises(ValueError, match="agent_1"):
+    with pytest.raises(
+        ValueError, match=r"every live agent acts .*missing \['agent_1', 'agent_2'\]"
+    ):
         env.step({"agent_0": 0})
+
+
+@pytest.mark.parametrize("bad", [1.5, 1.0, 3, -1, True, np.bool_(False), "1", None, np.array([1])])
+def test_bad_action_names_the_agent_and_the_allowed_actions(bad):
+    env = parallel_env()
+    env.reset()
+    pattern = (
+        r"^parallel_env\.step\.actions\['agent_1'\] = .* is invalid: allowed an integer in \[0, 2\]"
+    )
+    with pytest.raises(ValueError, match=pattern) as err:
+        env.step({"agent_0": 0, "agent_1": bad, "agent_2": 0})
+    assert "shape" not in str(err.value)  # nothing of the batched env's internal arrays
+    assert env.batched.t[0] == 0  # the env did not step
+
+
+def test_action_for_an_unknown_agent_is_rejected():
+    env = parallel_env()
+    env.reset()
+    with pytest.raises(
+        ValueError, match=r"actions\['agent_9'\] = 0 is invalid: allowed .*'agent_0'"
+    ):
+        env.step({"agent_0": 0, "agent_1": 0, "agent_2": 0, "agent_9": 0})
+    assert env.batched.t[0] == 0
+
+
+def test_numpy_integer_actions_are_accepted():
+    env = parallel_env(seed=2)
+    env.reset()
+    batched = BatchedSearchEnv(EnvConfig(), 1, seed=2)
+    batched.reset()
+    obs, *_ = env.step({"agent_0": np.int8(2), "agent_1": np.uint64(0), "agent_2": np.array(1)})
+    b_obs, *_ = batched.step(np.array([[2, 0, 1]]))
+    np.testing.assert_array_equal(np.stack(list(obs.values())), b_obs[0])
