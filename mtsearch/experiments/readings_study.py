@@ -96,6 +96,12 @@ READINGS = (
         env={"boundary": "reflect"},
     ),
     Reading("framework", "the public framework's S1 (on-policy), S2, S3 and S4", algo=_FRAMEWORK),
+    Reading(
+        "default-fresh-seeds",
+        "reference: SPEC's reading on three more seeds, to record its diagnostics (the "
+        "default's screening runs were stored before the diagnostics existed)",
+        seed_offset=3,
+    ),
     Reading("random-clip", "reference: the random walk, SPEC's boundary", reference="random"),
     Reading(
         "random-once",

@@ -59,6 +59,7 @@ class Reading:
     env: dict[str, Any] = field(default_factory=dict)  # EnvConfig overrides
     algo: dict[str, Any] = field(default_factory=dict)  # ReinforceConfig overrides
     reference: str | None = None  # a heuristic of Table 5 ("random"), scored beside, not ranked
+    seed_offset: int = 0  # other seeds than the cell's own (then scored beside, not ranked)
 
 
 READINGS = (
@@ -125,7 +126,7 @@ class Study:
     @property
     def ranked(self) -> tuple[str, ...]:
         """The readings that compete for the full budget (references are only scored)."""
-        return tuple(r.name for r in self.readings if r.reference is None)
+        return tuple(r.name for r in self.readings if r.reference is None and r.seed_offset == 0)
 
 
 def _select_largest_shifts(records: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
@@ -176,7 +177,8 @@ def reading_cell(
         algo_config = {**s.algo_config, "episodes": b.episodes, **r.algo}
         # Validate here, so a bad override fails when the grid is built, not in a worker.
         get_algorithm(REINFORCE).config_cls.from_dict(dict(algo_config))
-        specs.append(RunSpec(s.algo, dataclasses.replace(s.env, **r.env), algo_config, s.seed))
+        env = dataclasses.replace(s.env, **r.env)
+        specs.append(RunSpec(s.algo, env, algo_config, s.seed + r.seed_offset))
     return Cell(study.section, {**TABLE3, "reading": name, "stage": stage}, tuple(specs))
 
 

@@ -23,8 +23,10 @@ def test_paper_screening_grid():
     names = [c.where["reading"] for c in cells]
     assert names == ["default", *rs.STUDY.names]
     assert {"s1-logp", "s1-onpolicy", "s6-once", "s6-reflect", "framework"} <= set(names)
+    assert "default-fresh-seeds" not in rs.STUDY.ranked and "s1-logp" in rs.STUDY.ranked
     for c in cells:
-        assert c.where["stage"] == "screen" and c.seeds == (0, 1, 2)
+        fresh = c.where["reading"] == "default-fresh-seeds"
+        assert c.where["stage"] == "screen" and c.seeds == ((3, 4, 5) if fresh else (0, 1, 2))
         for s in c.specs:
             assert (s.env.start, s.env.n_agents, s.env.n_targets) == ("distributed", 3, 15)
             if c.reference:
