@@ -424,16 +424,15 @@ class BatchedSearchEnv:
         to every env); one left out (None) keeps its value. Targets newly marked found get
         found_step = t; the sensor flag clears; envs with every target found count as
         terminated.
+        The call is all or nothing: every argument is checked before anything is written.
         """
-        if not self._started:
-            self.reset()
         b, n, m = self.num_envs, self.n_agents, self.n_targets
         if agent_pos is not None:
-            self._agent_pos[...] = self._points("agent_pos", agent_pos, n)
+            agent_pos = self._points("agent_pos", agent_pos, n)
         if heading is not None:
-            self._heading[...] = _wrap_headings(self._array("heading", heading, (b, n), np.float64))
+            heading = _wrap_headings(self._array("heading", heading, (b, n), np.float64))
         if target_pos is not None:
-            self._target_pos[...] = self._points("target_pos", target_pos, m)
+            target_pos = self._points("target_pos", target_pos, m)
         if t is not None:
             arr = np.broadcast_to(np.asarray(t), (b,)) if np.ndim(t) == 0 else np.asarray(t)
             if arr.shape != (b,) or arr.dtype.kind not in "iu":
@@ -442,15 +441,30 @@ class BatchedSearchEnv:
                 )
             if arr.min() < 0 or arr.max() >= self.max_steps:
                 raise _bad("set_state.t", t, f"integers in [0, {self.max_steps - 1}]")
-            self._t[...] = arr
+            t = arr
         if found is not None:
-            arr = self._array("found", found, (b, m), np.bool_)
-            newly = arr & ~self._found
-            self._found_step[newly] = np.broadcast_to(self._t[:, None], (b, m))[newly]
-            self._found_step[~arr] = -1
-            self._found[...] = arr
+            found = self._array("found", found, (b, m), np.bool_)
         if contact is not None:
-            self._contact[...] = self._array("contact", contact, (b, n), np.bool_)
+            contact = self._array("contact", contact, (b, n), np.bool_)
+
+        if not self._started:
+            self.reset()
+        if agent_pos is not None:
+            self._agent_pos[...] = agent_pos
+        if heading is not None:
+            self._heading[...] = heading
+        if target_pos is not None:
+            self._target_pos[...] = target_pos
+        if t is not None:
+            self._t[...] = t
+        if found is not None:
+            # After t: targets newly found get the new time as their found step.
+            newly = found & ~self._found
+            self._found_step[newly] = np.broadcast_to(self._t[:, None], (b, m))[newly]
+            self._found_step[~found] = -1
+            self._found[...] = found
+        if contact is not None:
+            self._contact[...] = contact
         self._sensor[...] = 0.0
         self._terminated[...] = self._found.all(axis=1)
         self._truncated[...] = False
@@ -475,7 +489,13 @@ class BatchedSearchEnv:
         h = self._params[self._pidx, K.P_HEIGHT, None]
         inside = (arr[..., 0] >= 0) & (arr[..., 0] <= w) & (arr[..., 1] >= 0) & (arr[..., 1] <= h)
         if not inside.all():
-            raise _bad(f"set_state.{name}", value, "points inside the area [0, m] x [0, n]")
+            out = int(np.flatnonzero(~inside.all(axis=1))[0])
+            area = f"[0, {w[out, 0]:.15g}] x [0, {h[out, 0]:.15g}]"
+            if (w == w[0]).all() and (h == h[0]).all():
+                allowed = f"points inside the area {area}"
+            else:
+                allowed = f"points inside each env's area (env {out}: {area})"
+            raise _bad(f"set_state.{name}", value, allowed)
         return arr
 
     def _array(self, name: str, value: Any, shape: tuple[int, ...], dtype: Any) -> np.ndarray:

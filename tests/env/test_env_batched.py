@@ -251,6 +251,75 @@ def test_bad_set_state(kwargs, field):
         env.set_state(**kwargs)
 
 
+def _snapshot(env):
+    views = ("agent_pos", "heading", "contact", "target_pos", "found", "found_step", "t", "done")
+    return {
+        **{name: getattr(env, name).copy() for name in views},
+        "obs": env.observe(),
+        "state": env.state(),
+        "rng": env.get_rng_state(),
+    }
+
+
+_GOOD = {
+    "agent_pos": np.array([[10.0, 10.0], [20.0, 20.0], [30.0, 30.0]]),
+    "heading": np.array([0.5, 1.0, 1.5]),
+    "target_pos": np.full((15, 2), 50.0),
+    "found": np.arange(15) % 2 == 0,
+    "t": 7,
+    "contact": np.array([True, False, True]),
+}
+
+
+@pytest.mark.parametrize(
+    ("field", "bad"),
+    [
+        ("agent_pos", np.full((3, 2), 101.0)),
+        ("heading", np.array([0.0, np.inf, 0.0])),
+        ("target_pos", np.full((15, 2), -1.0)),
+        ("found", np.zeros(15)),
+        ("t", 400),
+        ("contact", np.zeros(3)),
+    ],
+)
+def test_set_state_is_all_or_nothing(field, bad):
+    # Every other argument is valid and would change the env: none of them may be written.
+    env = BatchedSearchEnv(EnvConfig(boundary="once"), 1, seed=0)
+    env.reset()
+    env.step(np.ones((1, 3), np.int64))
+    before = _snapshot(env)
+    with pytest.raises(ValueError, match=rf"BatchedSearchEnv\.set_state\.{field} = "):
+        env.set_state(**{**_GOOD, field: bad})
+    after = _snapshot(env)
+    for name, value in before.items():
+        np.testing.assert_array_equal(after[name], value, err_msg=name)
+
+
+def test_failed_set_state_does_not_start_the_env():
+    env = BatchedSearchEnv(EnvConfig(), 1, seed=0)
+    rng = env.get_rng_state()
+    with pytest.raises(ValueError, match=r"set_state\.t = "):
+        env.set_state(agent_pos=_GOOD["agent_pos"], t=-1)
+    np.testing.assert_array_equal(env.get_rng_state(), rng)
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step(np.zeros((1, 3), np.int64))
+
+
+def test_out_of_area_message_gives_the_real_bounds():
+    env = BatchedSearchEnv(EnvConfig(width=120.0, height=80.5), 1, seed=0)
+    env.reset()
+    with pytest.raises(ValueError, match=r"points inside the area \[0, 120\] x \[0, 80\.5\]$"):
+        env.set_state(agent_pos=np.full((3, 2), 90.0))
+    # Envs of a batch may differ in area: the message names the first env with a point out.
+    small = EnvConfig(width=50.0, height=60.0)
+    env = BatchedSearchEnv([EnvConfig(), small], seed=0)
+    env.reset()
+    with pytest.raises(
+        ValueError, match=r"points inside each env's area \(env 1: \[0, 50\] x \[0, 60\]\)"
+    ):
+        env.set_state(target_pos=np.full((15, 2), 55.0))
+
+
 def test_bad_reset_mask_and_step_before_reset():
     env = BatchedSearchEnv(EnvConfig(), 2, seed=0)
     with pytest.raises(RuntimeError, match="before reset"):
