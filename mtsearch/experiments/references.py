@@ -1,4 +1,4 @@
-"""The heuristic references (random, sweep) against every learner of Table 5 (issue 6).
+"""The heuristic references (random, sweep) against every learner of Table 5.
 
 The paper ran no references, so this is our claim, not the paper's: the improved REINFORCE,
 first of Table 5, should also beat the random and sweep references on succ and rate_tgt and
@@ -17,11 +17,11 @@ from mtsearch.paper import Claim
 
 CLAIM_ID = "5.4-references-vs-learners"
 CLAIM_TEXT = (
-    "(ours, issue 6; the paper ran no references) the improved REINFORCE, first in Table 5, "
+    "(ours; the paper ran no references) the improved REINFORCE, first in Table 5, "
     "also beats the random and sweep references on succ and rate_tgt and needs fewer steps "
     "(avg_time_steps)"
 )
-CLAIM_SOURCE = "issue 6"
+CLAIM_SOURCE = "ours, not in the paper"
 LEARNERS = (REINFORCE, *BASELINES)
 METRICS = ("succ", "rate_tgt", "avg_time_steps")
 BETTER_HIGH = {"succ": True, "rate_tgt": True, "avg_time_steps": False}

@@ -23,7 +23,13 @@ from mtsearch.experiments.sensitivity import (
     sensitivity_markdown,
     sensitivity_summary,
 )
-from mtsearch.experiments.tables import MARK, claims_markdown, section_markdown, verdict_counts
+from mtsearch.experiments.tables import (
+    MARK,
+    claim_text,
+    claims_markdown,
+    section_markdown,
+    verdict_counts,
+)
 from mtsearch.paper import Paper, load_paper
 
 TITLES = {
@@ -38,8 +44,9 @@ MODEL_TITLES = {
     "4": "§4 the improved REINFORCE (Algorithms 1–2, Eq. 11–21)",
 }
 RANK_METRICS = ("succ", "rate_tgt", "avg_tgt")
-# The claims issue 6 lists, each by the checks (paper.json claim ids) that decide it.
-ISSUE_CLAIMS = (
+# The paper's claims beyond its tables (and ours on the heuristic references), each by the
+# checks (paper.json claim ids) that decide it.
+HEADLINE_CLAIMS = (
     (
         "adding λ beats ω₂ = 1 (§5.2.1)",
         "5.2.1",
@@ -85,7 +92,11 @@ ISSUE_CLAIMS = (
     ),
     ("QMIX second in Table 5", "5.4", ("5.4-qmix-second-succ", "5.4-qmix-second-rate")),
     ("MAVEN last in Table 5", "5.4", ("5.4-maven-last-avg-tgt",)),
-    ("the heuristic sweep (and random) against all of them", "5.4", (references.CLAIM_ID,)),
+    (
+        "the heuristic sweep (and random) against all of them (ours, not the paper's)",
+        "5.4",
+        (references.CLAIM_ID,),
+    ),
 )
 
 
@@ -148,11 +159,13 @@ def _combined(verdicts: Sequence[str]) -> str:
     return REPRODUCED
 
 
-def issue_claims_markdown(checks: Sequence[Mapping[str, Any]], sections: Mapping[str, Any]) -> str:
-    """One line per claim issue 6 names: the checks behind it and their combined verdict."""
+def headline_claims_markdown(
+    checks: Sequence[Mapping[str, Any]], sections: Mapping[str, Any]
+) -> str:
+    """One line per headline claim: the checks behind it and their combined verdict."""
     by_id = {c["id"]: c for c in checks}
     rows = []
-    for text, section, ids in ISSUE_CLAIMS:
+    for text, section, ids in HEADLINE_CLAIMS:
         got = [by_id[i] for i in ids if i in by_id]
         if section not in sections:
             verdict, why = CANNOT_JUDGE, f"§{section} not run under this profile"
@@ -163,7 +176,7 @@ def issue_claims_markdown(checks: Sequence[Mapping[str, Any]], sections: Mapping
         parts = [f"{i}: {by_id[i]['verdict']}" if i in by_id else i for i in ids]
         detail = "; ".join(parts) + (f" ({why})" if why else "")
         rows.append(f"| {text} | {MARK[verdict]} | {detail} |")
-    head = ["| issue 6 claim | verdict | checks (see the sections below) |", "|---|---|---|"]
+    head = ["| claim | verdict | checks (see the sections below) |", "|---|---|---|"]
     return "\n".join(head + rows)
 
 
@@ -248,7 +261,8 @@ def build_report(
     lines.append(_count_row("all", counts, ""))
     lines.append("")
     sens = load_sensitivity(results_dir, profile)
-    lines += ["## The claims of issue 6", "", issue_claims_markdown(all_checks, sections), ""]
+    lines += ["## The paper's claims beyond its tables", ""]
+    lines += [headline_claims_markdown(all_checks, sections), ""]
     lines += [sensitivity_summary(sens), ""]
     study = load_readings(results_dir, profile)
     lines += [readings_summary(study), ""]
@@ -311,7 +325,7 @@ def build_report(
     lines += ["## Sensitivity to the readings of SPEC §1–3 (Table 3)", ""]
     lines.append(sensitivity_markdown(sens))
     lines += ["## Recorded deviations", ""]
-    lines += deviations_markdown(deviations, reasons)
+    lines += deviations_markdown(deviations, reasons, paper)
     if timings:
         lines += _timings_table(timings)
     return "\n".join(lines)
@@ -340,8 +354,17 @@ def _rounded(value: Any) -> str:
     return str(value)
 
 
+def _claim_said(record: Mapping[str, Any], paper: Paper) -> str:
+    """A claim's text as the sections show it now; a record keeps the text of when its numbers
+    were last refreshed."""
+    try:
+        return claim_text(record["claim"], paper)[0]
+    except KeyError:
+        return record["paper"]
+
+
 def deviations_markdown(
-    deviations: Mapping[str, Mapping[str, Any]], reasons: Mapping[str, str]
+    deviations: Mapping[str, Mapping[str, Any]], reasons: Mapping[str, str], paper: Paper
 ) -> list[str]:
     """One row per recorded check citing its reason's id, then each reason and its evidence
     once."""
@@ -355,7 +378,8 @@ def deviations_markdown(
         "|---|---|---|---|---|",
     ]
     for d in deviations.values():
-        cols = [d["claim"], *(_rounded(d[k]) for k in ("paper", "ours", "ci"))]
+        said = _claim_said(d, paper) if isinstance(d["paper"], str) else _rounded(d["paper"])
+        cols = [d["claim"], said, _rounded(d["ours"]), _rounded(d["ci"])]
         lines.append("| " + " | ".join([*cols, _cite(reasons[d["reason"]])]) + " |")
     lines += ["", "### Deviation reasons", ""]
     for text, rid in reasons.items():

@@ -416,12 +416,12 @@ def run_sensitivity(
 def sensitivity_summary(data: Mapping[str, Any] | None) -> str:
     """One line for the report's summary: which readings were selected, and if run in full."""
     if data is None:
-        return "Sensitivity (issue 6): no sensitivity runs under this profile; cannot be judged."
+        return "Sensitivity to SPEC's readings: no runs under this profile; cannot be judged."
     selected = ", ".join(data.get("selected", [])) or "none yet"
     state = "shifts at full budget reported" if data["full"]["shifts"] else "full budget not run"
     return (
-        "Sensitivity (issue 6), not a paper claim: the two readings that move Table 3 most in "
-        f"screening are {selected}; {state} (see the Sensitivity section)."
+        "Sensitivity to SPEC's readings, not a paper claim: the two readings that move Table 3 "
+        f"most in screening are {selected}; {state} (see the Sensitivity section)."
     )
 
 

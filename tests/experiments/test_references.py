@@ -1,10 +1,10 @@
-"""The references (random, sweep) against every learner, and the issue-6 claim index."""
+"""The references (random, sweep) against every learner, and the headline claim index."""
 
 from __future__ import annotations
 
 from mtsearch.experiments import references
 from mtsearch.experiments.bands import CANNOT_JUDGE, NOT_REPRODUCED, REPRODUCED, make_lookup
-from mtsearch.experiments.report import ISSUE_CLAIMS, issue_claims_markdown
+from mtsearch.experiments.report import HEADLINE_CLAIMS, headline_claims_markdown
 from mtsearch.paper import load_paper
 
 # per-seed paper-protocol values: REINFORCE best on succ / rate_tgt and fastest
@@ -66,10 +66,10 @@ def test_comparison_table_every_reference_against_every_learner():
     assert "+10.00" in line and "reference better" in line
 
 
-def test_issue6_claim_index_names_real_claims():
+def test_headline_claim_index_names_real_claims():
     paper = load_paper()
     known = {c.id for c in paper.claims} | {references.CLAIM_ID}
-    for _, section, ids in ISSUE_CLAIMS:
+    for _, section, ids in HEADLINE_CLAIMS:
         assert set(ids) <= known and all(i.startswith(section) for i in ids)
     checks = [
         {"id": "5.4-ranking-succ", "verdict": REPRODUCED},
@@ -77,7 +77,7 @@ def test_issue6_claim_index_names_real_claims():
         {"id": "5.4-qmix-second-succ", "verdict": REPRODUCED},
         {"id": "5.4-qmix-second-rate", "verdict": REPRODUCED},
     ]
-    md = issue_claims_markdown(checks, {"5.4": {}})
+    md = headline_claims_markdown(checks, {"5.4": {}})
     lines = {ln.split(" | ")[0]: ln for ln in md.splitlines()}
     assert (
         "❌ not reproduced" in lines["| improved REINFORCE first in Table 5 on succ and rate_tgt"]

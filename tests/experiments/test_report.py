@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -10,10 +11,11 @@ from exp_fakes import fake_result
 from PIL import Image
 
 from mtsearch.algos.partial import partial_path, save_partial
-from mtsearch.experiments import conciseness
+from mtsearch.experiments import conciseness, references
 from mtsearch.experiments.grids import QUICK, section_cells
 from mtsearch.experiments.report import build_report, write_report
 from mtsearch.experiments.section import run_section
+from mtsearch.paper import REPO_ROOT
 from mtsearch.runs import RunStore
 
 TIMINGS = {
@@ -175,6 +177,24 @@ def test_each_deviation_reason_is_stated_once_and_cited_by_id(fake_results, tmp_
     section = text.split("## §5.2.1")[1].split("\n## ")[0]
     assert section.count("recorded deviation [D1](#deviation-reasons)") == 2
     assert section.count("recorded deviation [D2](#deviation-reasons)") == 1
+
+
+def test_report_and_notebooks_name_the_paper_not_our_tracker(fake_results, tmp_path):
+    root, _ = fake_results
+    # a record keeps the claim text of its last refresh; the report shows today's
+    stale = "(ours, issue 6; the paper ran no references) old text"
+    rec = {"claim": references.CLAIM_ID, "paper": stale, "ours": [1.0], "ci": [[0.0, 2.0]]}
+    dev = tmp_path / "deviations.json"
+    dev.write_text(json.dumps([rec | {"reason": "r", "evidence": "e"}]))
+    text = build_report(root, "quick", deviations_path=dev)
+    assert "## The paper's claims beyond its tables" in text
+    assert f"| {references.CLAIM_ID} | {references.CLAIM_TEXT} | [1.00] |" in text
+    assert re.findall(r".{0,40}issue #?\d.{0,40}", text, flags=re.IGNORECASE) == []
+    for nb in sorted((REPO_ROOT / "notebooks").glob("*.ipynb")):
+        for cell in json.loads(nb.read_text())["cells"]:
+            if cell["cell_type"] == "markdown":
+                said = "".join(cell["source"])
+                assert not re.search(r"issue #?\d", said, flags=re.IGNORECASE), nb.name
 
 
 def test_paper_profile_report_has_no_quick_warning(fake_results, tmp_path):
