@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mtsearch.algos.partial import PartialStateError
+from mtsearch.algos.partial import PartialStateError, TrainingDiverged
 from mtsearch.config import START_MODES, TARGET_MODES, EnvConfig
 from mtsearch.runs import RunResult, RunSpec, RunStore, RunStoreError
 
@@ -549,7 +549,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         _check_writable(parser, "--runs-dir", store.root)
         try:
             _train_specs(algorithm, todo, store, args)
-        except (RunStoreError, TrainError, PartialStateError) as err:
+        except (RunStoreError, TrainError, PartialStateError, TrainingDiverged) as err:
             print(f"mtsearch train: error: {err}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:

@@ -28,6 +28,15 @@ CHECKPOINT_EVERY = 250  # training episodes between writes (≈ 1.5 min for 25 p
 _META = "__meta__"
 
 
+class TrainingDiverged(ValueError):
+    """A run's gradient norm became non-finite; `runs` are their indices in the population.
+    The task's last partial state is kept, so it can be inspected or resumed."""
+
+    def __init__(self, runs: list[int], message: str = "") -> None:
+        super().__init__(message or f"non-finite gradient norm in runs {runs}")
+        self.runs = runs
+
+
 class PartialStateError(ValueError):
     """A partial file that is corrupt or belongs to other runs or another trainer version."""
 

@@ -32,6 +32,7 @@ from mtsearch import rng
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
+    TrainingDiverged,
     load_partial,
     partial_path,
     save_partial,
@@ -288,14 +289,6 @@ def single_thread() -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
-
-
-class TrainingDiverged(ValueError):
-    """A run's gradient norm became non-finite; `runs` are their indices in the population."""
-
-    def __init__(self, runs: list[int], message: str = "") -> None:
-        super().__init__(message or f"non-finite gradient norm in runs {runs}")
-        self.runs = runs
 
 
 class StackedRMSprop:

@@ -676,3 +676,24 @@ def test_reproduce_device_needs_a_gpu_this_machine_has(monkeypatch, capsys):
     assert code == 2 and "argument --device: 'cuda:7' is invalid: allowed cpu, cuda, cuda:0" in err
     assert calls == []
     assert run_main(["reproduce", "--device", "cuda:0"], capsys)[0] == 0 and len(calls) == 1
+
+
+def test_diverging_run_is_one_error_line_and_keeps_its_state(tmp_path, capsys, monkeypatch):
+    from mtsearch.algos import reinforce
+
+    original, calls = reinforce.discounted_returns, []
+
+    def poisoned(rewards, lengths, gamma, out):
+        original(rewards, lengths, gamma, out)
+        calls.append(1)
+        if len(calls) == 4:
+            out[:] = np.inf  # the returns of an overflowing run
+
+    monkeypatch.setattr(reinforce, "discounted_returns", poisoned)
+    argv = ["train", "--algo", "reinforce-ap", "--runs-dir", str(tmp_path), "--episodes", "6"]
+    argv += ["--max-steps", "30"]
+    code, _, err = run_main([*argv, "--checkpoints", "2", "--final-episodes", "1"], capsys)
+    assert code == 1
+    (line,) = [ln for ln in err.splitlines() if "error" in ln]
+    assert "diverged at training episode 3" in line and "last finite norm" in line
+    assert "Traceback" not in err and not list(tmp_path.glob("*.json"))
