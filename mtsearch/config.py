@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from mtsearch.readings import without_defaults
 from mtsearch.validation import (
     check_bool,
     check_choice,
@@ -20,6 +21,7 @@ from mtsearch.validation import (
 START_MODES = ("distributed", "centralized")
 TARGET_MODES = (0, 1, 2, "mix")
 BOUNDARY_RULES = ("clip", "once", "reflect")  # SPEC §2.1 reading S6, docs/interpretations.md
+READING_DEFAULTS = {"boundary": BOUNDARY_RULES[0]}
 
 _OWNER = "EnvConfig"
 
@@ -167,11 +169,9 @@ class EnvConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """The fields as JSON values; `boundary` only when it is not "clip", so the configs
-        (and run keys) from before the field existed stay as they were."""
-        d = dataclasses.asdict(self)
-        if d["boundary"] == "clip":
-            del d["boundary"]
+        """The fields as JSON values; the readings of SPEC §2.1 only away from their defaults,
+        so the configs (and run keys) from before those fields existed stay as they were."""
+        d = without_defaults(dataclasses.asdict(self), READING_DEFAULTS)
         for k, v in d.items():
             if isinstance(v, tuple):
                 d[k] = [list(p) if isinstance(p, tuple) else p for p in v]
