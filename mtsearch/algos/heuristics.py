@@ -1,5 +1,7 @@
 """Heuristic references no paper row has (SPEC §4): uniform random actions and a
-boustrophedon (lawnmower) sweep with lanes 2·R_v apart, split between the agents.
+boustrophedon (lawnmower) sweep split between the agents, in two plans: "sweep" (lanes 2·R_v
+apart, SPEC §4 as first written; kept so its stored runs stay explainable) and "sweep-cover"
+(SPEC §4 revision 2: lanes close enough that every point passes within R_v of an agent).
 
 Neither learns: `train` only scores the evaluation protocols. Their "training curve" is the
 paper protocol's episodes, since a fixed policy's training episodes would be draws from the
@@ -80,15 +82,54 @@ def turning_radius(cfg: EnvConfig) -> float:
     return cfg.speed / (2 * math.sin(turn / 2))
 
 
-def sweep_plan(cfg: EnvConfig) -> list[np.ndarray]:
-    """Waypoints [W, 2] per agent: its contiguous share of the lanes, up one lane, down the next.
+def waypoint_tolerance(cfg: EnvConfig) -> float:
+    """Distance at which an agent takes its next waypoint: a turning radius plus one step, so
+    it can start the turn onto the next leg before it overshoots the waypoint."""
+    return turning_radius(cfg) + cfg.speed
 
-    Lanes end two turning radii from the top and bottom edges, so the turns between lanes
-    stay inside the area while the lane ends still see the corners.
+
+def sweep_plan(cfg: EnvConfig) -> list[np.ndarray]:
+    """Waypoints of "sweep": lanes of `sweep_lanes`, ending two turning radii from the top and
+    bottom edges, so the turns between lanes stay inside the area."""
+    return _boustrophedon(cfg, sweep_lanes(cfg), min(2 * turning_radius(cfg), cfg.height / 2))
+
+
+def cover_half_spacing(cfg: EnvConfig) -> float:
+    """Largest h such that lanes 2h apart, the outer ones h from the side edges and all ending
+    R_turn from the top and bottom edges, leave no point farther than R_v from every track.
+
+    An agent's track stays within tol (`waypoint_tolerance`) of every point of its lanes
+    (docs/interpretations.md, "Covering sweep"), so a point within R_v − tol of a lane is seen.
+    The farthest points from the lanes are on the top and bottom edges, midway between lanes
+    (and the corners): h² + R_turn² = (R_v − tol)².
     """
-    lanes = sweep_lanes(cfg)
-    y_lo = min(2 * turning_radius(cfg), cfg.height / 2)
-    y_hi = max(cfg.height - y_lo, y_lo)
+    reach = cfg.detection_radius - waypoint_tolerance(cfg)
+    end = turning_radius(cfg)
+    if reach <= end:
+        raise ValueError(
+            f"sweep-cover: R_v = {cfg.detection_radius:g} leaves no lane spacing: it needs "
+            f"R_v > 2·R_turn + V_R = {waypoint_tolerance(cfg) + end:g}"
+        )
+    return math.sqrt(reach**2 - end**2)
+
+
+def cover_lanes(cfg: EnvConfig) -> np.ndarray:
+    """The fewest lanes at most 2h apart (h = `cover_half_spacing`), evenly spread: lane k at
+    (k + ½)·m / L, so the outer lanes sit m / (2L) <= h from the side edges."""
+    count = math.ceil(cfg.width / (2 * cover_half_spacing(cfg)))
+    return (np.arange(count) + 0.5) * cfg.width / count
+
+
+def cover_plan(cfg: EnvConfig) -> list[np.ndarray]:
+    """Waypoints of "sweep-cover": lanes of `cover_lanes`, ending R_turn from the top and bottom
+    edges (a turn carries an agent at most R_turn past the line where it starts)."""
+    return _boustrophedon(cfg, cover_lanes(cfg), min(turning_radius(cfg), cfg.height / 2))
+
+
+def _boustrophedon(cfg: EnvConfig, lanes: np.ndarray, end: float) -> list[np.ndarray]:
+    """Waypoints [W, 2] per agent: its contiguous share of the lanes, up one lane, down the
+    next, each lane from y = end to y = n − end."""
+    y_lo, y_hi = end, max(cfg.height - end, end)
     shares = np.array_split(lanes, cfg.n_agents)
     plans = []
     for i, share in enumerate(shares):
@@ -108,10 +149,14 @@ class SweepPolicy:
     at the end of its plan an agent sweeps it back in reverse. Reads pose from the observation
     (own x/m, y/n, cos φ, sin φ: SPEC §1), so it needs no access to the env."""
 
-    def __init__(self, env_configs: Sequence[EnvConfig]) -> None:
+    def __init__(
+        self,
+        env_configs: Sequence[EnvConfig],
+        plan: Callable[[EnvConfig], list[np.ndarray]] = sweep_plan,
+    ) -> None:
         self.configs = list(env_configs)
-        self.plans = [sweep_plan(c) for c in self.configs]
-        self.tol = [turning_radius(c) + c.speed for c in self.configs]
+        self.plans = [plan(c) for c in self.configs]
+        self.tol = [waypoint_tolerance(c) for c in self.configs]
 
     def reset(self, runs: np.ndarray) -> None:
         self._runs = np.asarray(runs)
@@ -145,7 +190,7 @@ class SweepPolicy:
 
 
 class Heuristic:
-    """Registry object of "random" / "sweep": evaluation protocols of a fixed policy."""
+    """Registry object of "random" / "sweep" / "sweep-cover": a fixed policy's protocols."""
 
     def __init__(self, name: str, make_policy: Callable[[list, list], Any]) -> None:
         self.name = name
@@ -199,3 +244,4 @@ class Heuristic:
 
 RANDOM = Heuristic("random", lambda configs, seeds: RandomPolicy(configs, seeds))
 SWEEP = Heuristic("sweep", lambda configs, seeds: SweepPolicy(configs))
+SWEEP_COVER = Heuristic("sweep-cover", lambda configs, seeds: SweepPolicy(configs, cover_plan))

@@ -18,6 +18,7 @@ ALGORITHMS: dict[str, str] = {
     "maven": "mtsearch.algos.marl.maven:ALGORITHM",
     "random": "mtsearch.algos.heuristics:RANDOM",
     "sweep": "mtsearch.algos.heuristics:SWEEP",
+    "sweep-cover": "mtsearch.algos.heuristics:SWEEP_COVER",
 }
 
 

@@ -30,7 +30,7 @@ PROFILES = ("paper", "quick")
 REINFORCE = "reinforce-ap"
 OMEGA2_VALUES = (0.80, 0.85, 0.90, 0.95, 1.00)
 BASELINES = ("qmix", "iql", "vdn", "qtran", "maven")
-HEURISTICS = ("random", "sweep")
+HEURISTICS = ("random", "sweep", "sweep-cover")
 NOTEBOOKS = {
     "5.2.1": "05_2_1_omega2.ipynb",
     "5.2.2": "05_2_2_agents.ipynb",

@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from mtsearch.experiments import bands
-from mtsearch.experiments.grids import BASELINES, HEURISTICS, REINFORCE
+from mtsearch.experiments.grids import BASELINES, REINFORCE
 from mtsearch.paper import Claim
 
 CLAIM_ID = "5.4-references-vs-learners"
@@ -23,6 +23,9 @@ CLAIM_TEXT = (
 )
 CLAIM_SOURCE = "ours, not in the paper"
 LEARNERS = (REINFORCE, *BASELINES)
+# The references the claim names; the revised sweep ("sweep-cover") is the ceiling of
+# mtsearch.experiments.ceiling, not a bar the learner is claimed to clear.
+REFERENCES = ("random", "sweep")
 METRICS = ("succ", "rate_tgt", "avg_time_steps")
 BETTER_HIGH = {"succ": True, "rate_tgt": True, "avg_time_steps": False}
 _PAPER_METRIC = {"succ": "succ", "rate_tgt": "rate_tgt", "avg_time_steps": "avg_time"}
@@ -34,7 +37,7 @@ def _claims() -> list[Claim]:
         learner = {"algo": REINFORCE}
         pairs = tuple(
             (learner, {"algo": h}) if BETTER_HIGH[metric] else ({"algo": h}, learner)
-            for h in HEURISTICS
+            for h in REFERENCES
         )
         out.append(
             Claim(
@@ -86,9 +89,9 @@ def comparison_markdown(cells: Sequence[Mapping[str, Any]] | None) -> str:
     """
     if cells is None:
         return f"❔ cannot be judged: no runs of §5.4 under this profile ({CLAIM_ID})."
-    refs = [h for h in HEURISTICS if _cell(cells, h) is not None]
+    refs = [h for h in REFERENCES if _cell(cells, h) is not None]
     learners = [a for a in LEARNERS if _cell(cells, a) is not None]
-    missing = [a for a in (*HEURISTICS, *LEARNERS) if a not in (*refs, *learners)]
+    missing = [a for a in (*REFERENCES, *LEARNERS) if a not in (*refs, *learners)]
     if not refs or not learners:
         return f"❔ cannot be judged: no runs for {', '.join(missing)} ({CLAIM_ID})."
     header = ["reference", "learner", *(f"Δ {m} [95 % CI]" for m in METRICS)]
