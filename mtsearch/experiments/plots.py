@@ -6,6 +6,7 @@ figures of one section under <results_dir>/<section>/figures/.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from mtsearch.experiments import conciseness  # noqa: E402
 from mtsearch.experiments.grids import HEURISTICS  # noqa: E402
@@ -24,8 +26,19 @@ if TYPE_CHECKING:
     from mtsearch.experiments.section import CellResult, SectionResult
 
 AGENT_COLORS = ("tab:green", "tab:red", "tab:purple", "tab:blue", "tab:brown")
-CURVE_KEYS = (("targets_found", "average targets"), ("reward", "average reward"))
+CURVE_KEYS = (
+    ("targets_found", "targets found per episode"),
+    ("reward", "episode reward (undiscounted)"),
+)
 TIME_KEY = ("length", "episode length (steps)")
+# Axis labels of the paper-protocol metrics (mtsearch.metrics; J* is Eq. 10 under SPEC §3).
+METRIC_LABELS = {
+    "succ": "success rate (%, all targets found)",
+    "avg_tgt": "targets found per episode",
+    "avg_time_steps": "episode length (steps)",
+    "J_star": "J* = 0.75·targets + 0.25·reward/100",
+}
+FOUND_COLOR, UNFOUND_COLOR = "orange", "black"
 # Levels of the policies that do not learn: greys, apart from the learners' colour cycle.
 REFERENCE_STYLES = (("tab:gray", ":"), ("black", "--"))
 
@@ -64,7 +77,7 @@ def plot_curves(
     """One panel per curve key, one line per labelled cell, band = min..max over seeds.
     References (policies that do not learn) are dashed levels across the whole x range: their
     mean over every episode, band = min..max of the per-seed means."""
-    fig, axes = plt.subplots(1, len(keys), figsize=(5.2 * len(keys), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(keys), figsize=(5.2 * len(keys), 4.3), squeeze=False)
     for ax, (key, ylabel) in zip(axes[0], keys, strict=True):
         for label, cr in groups:
             curves = [np.asarray(r.curves[key]) for r in cr.runs if key in r.curves]
@@ -80,13 +93,58 @@ def plot_curves(
                 continue
             ax.axhline(np.mean(levels), color=color, ls=ls, lw=1.0, label=f"{label} (reference)")
             ax.axhspan(min(levels), max(levels), color=color, alpha=0.08, lw=0)
-        ax.set_xlabel("episode")
+        ax.set_xlabel("training episode")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
+    _caption(fig, _curves_caption(groups, references))
     return _save(fig, path)
+
+
+def _seeds(cells: Sequence[CellResult]) -> str:
+    counts = sorted({len(cr.runs) for cr in cells})
+    if len(counts) == 1:
+        return f"the {counts[0]} seeds"
+    return f"the seeds ({counts[0]}–{counts[-1]} per cell)"  # a section still in training
+
+
+def _curves_caption(
+    groups: Sequence[tuple[str, CellResult]], references: Sequence[tuple[str, CellResult]]
+) -> str:
+    cells = [cr for _, cr in groups]
+    n = min((len(r.curves["targets_found"]) for cr in cells for r in cr.runs), default=0)
+    text = (
+        f"Line: mean over {_seeds(cells)} of each seed's {_window(n)}-episode trailing moving "
+        f"average of its training episodes; shaded band: min–max over {_seeds(cells)}."
+    )
+    if references:
+        text += (
+            " Reference (does not learn): horizontal line at its mean over all episodes, "
+            "faint band: min–max of its per-seed means."
+        )
+    return text
+
+
+def _caption(fig, text: str, handles: Sequence[Line2D] = ()) -> None:
+    """What the lines, bands or error bars are, as a caption under the panels (with a legend of
+    every panel above it, if given), so the figure reads without the code."""
+    width, height = fig.get_size_inches()
+    # About 14 characters of 8 pt text per inch, 0.15 in per line: room for the wrapped text.
+    caption_in = 0.15 * math.ceil(len(text) / (14 * width)) + 0.1
+    fig.text(0.5, 0.05 / height, text, ha="center", va="bottom", fontsize=8, wrap=True)
+    bottom_in = caption_in
+    if handles:
+        ncol = max(2, min(len(handles), int(width / 1.5)))
+        fig.legend(
+            handles=handles,
+            loc="lower center",
+            bbox_to_anchor=(0.5, caption_in / height),
+            ncol=ncol,
+            fontsize=8,
+        )
+        bottom_in += 0.25 * math.ceil(len(handles) / ncol) + 0.1
+    fig.tight_layout(rect=(0, bottom_in / height, 1, 1))
 
 
 def plot_histograms(
@@ -114,12 +172,16 @@ def plot_histograms(
             x = np.arange(len(n_targets)) + (i - (len(n_agents) - 1) / 2) * width
             ax.bar(x, means, width, yerr=errs, capsize=2, label=f"N_R = {n_r}")
         ax.set_xticks(np.arange(len(n_targets)), [str(t) for t in n_targets])
-        ax.set_xlabel("N_T")
-        ax.set_ylabel(metric)
+        ax.set_xlabel("number of targets N_T")
+        ax.set_ylabel(METRIC_LABELS.get(metric, metric), fontsize=9)
         ax.grid(alpha=0.3, axis="y")
-    axes[0][0].legend(fontsize=8)
+    axes[0][0].legend(title="agents", fontsize=8, title_fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
+    _caption(
+        fig,
+        "Bar: mean over the pooled paper-protocol episodes (the ε = 0 checkpoint episodes of "
+        f"each of {_seeds(cells)}); error bar: 95 % bootstrap CI over the seeds' means.",
+    )
     return _save(fig, path)
 
 
@@ -133,19 +195,40 @@ def _draw_state(ax, traj: dict, step: int, width: float, height: float) -> None:
     targets = np.asarray(traj["targets"])
     found_step = np.asarray(traj["found_step"])
     found = (found_step >= 0) & (found_step <= step)
-    ax.scatter(*targets[~found].T, marker="^", c="black", s=28)
-    ax.scatter(*targets[found].T, marker="^", c="orange", s=28)
+    ax.scatter(*targets[~found].T, marker="^", c=UNFOUND_COLOR, s=28)
+    ax.scatter(*targets[found].T, marker="^", c=FOUND_COLOR, s=28)
     for i in range(pos.shape[1]):
         color = AGENT_COLORS[i % len(AGENT_COLORS)]
         ax.plot(pos[: step + 1, i, 0], pos[: step + 1, i, 1], color=color, lw=1)
         ax.scatter(pos[step, i, 0], pos[step, i, 1], color=color, s=30, zorder=3)
     reward = np.asarray(traj["reward"])
     total = float(reward[:step].sum()) if step else 0.0
-    ax.set_title(f"step {step} ({total:.1f})", fontsize=9)
+    ax.set_title(f"step {step}, reward {total:.1f}", fontsize=9)
     ax.set_xlim(0, width)
     ax.set_ylim(0, height)
     ax.set_aspect("equal")
+    ax.set_xlabel("x (units)", fontsize=7)
+    ax.set_ylabel("y (units)", fontsize=7)
     ax.tick_params(labelsize=7)
+
+
+def _state_handles(n_agents: int) -> list[Line2D]:
+    """Legend of a trajectory panel: target markers by state, one path colour per agent."""
+    targets = [
+        Line2D([], [], ls="", marker="^", color=UNFOUND_COLOR, label="target not found yet"),
+        Line2D([], [], ls="", marker="^", color=FOUND_COLOR, label="target found"),
+    ]
+    agents = [
+        Line2D([], [], color=AGENT_COLORS[i % len(AGENT_COLORS)], marker="o", label=f"agent {i}")
+        for i in range(n_agents)
+    ]
+    return targets + agents
+
+
+STATE_CAPTION = (
+    "Each agent's path up to the panel's step, dot: its position then; reward: accumulated up "
+    "to that step. Area m × n in units; agents move 1 unit per step."
+)
 
 
 def plot_snapshots(
@@ -153,21 +236,21 @@ def plot_snapshots(
 ) -> Path:
     """Figs 13, 14, 16: the trajectory up to each listed step, and the whole episode last.
 
-    The bracketed value is the reward accumulated up to that step (the paper's is unspecified).
+    Each panel's reward is the one accumulated up to its step (the paper's is unspecified).
     """
     last = len(np.asarray(traj["positions"])) - 1
     # Steps past a shorter episode's end would repeat its last frame.
     panels = [s for s in steps if s < last] + [last]
-    fig, axes = plt.subplots(
-        2, (len(panels) + 1) // 2, figsize=(3.0 * ((len(panels) + 1) // 2), 6.2)
-    )
+    cols = (len(panels) + 1) // 2
+    # at least 6 in wide, so the legend and caption below fit a short episode's 1-2 panels
+    fig, axes = plt.subplots(2, cols, figsize=(max(3.0 * cols, 6.0), 7.0))
     flat = axes.ravel()
     for ax, step in zip(flat, panels, strict=False):
         _draw_state(ax, traj, step, width, height)
     for ax in flat[len(panels) :]:
         ax.axis("off")
     fig.suptitle(title)
-    fig.tight_layout()
+    _caption(fig, STATE_CAPTION, _state_handles(np.asarray(traj["positions"]).shape[1]))
     return _save(fig, path)
 
 
@@ -175,11 +258,14 @@ def episode_gif(traj: dict, path: Path, width=100.0, height=100.0, frames: int =
     """An animated GIF of one recorded episode (pillow writer)."""
     last = len(np.asarray(traj["positions"])) - 1
     steps = np.unique(np.linspace(0, last, min(frames, last + 1)).astype(int))
-    fig, ax = plt.subplots(figsize=(4, 4))
+    fig, ax = plt.subplots(figsize=(4.6, 5.6))
 
     def draw(step):
         ax.clear()
         _draw_state(ax, traj, int(step), width, height)
+
+    draw(0)  # lays the caption out around a drawn panel; the frames keep its place
+    _caption(fig, STATE_CAPTION, _state_handles(np.asarray(traj["positions"]).shape[1]))
 
     anim = animation.FuncAnimation(fig, draw, frames=steps)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -190,7 +276,7 @@ def episode_gif(traj: dict, path: Path, width=100.0, height=100.0, frames: int =
 
 def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path:
     """Fig. 16: each algorithm's best run, its whole greedy episode above its training curve."""
-    fig, axes = plt.subplots(2, len(cells), figsize=(3.0 * len(cells), 6.0), squeeze=False)
+    fig, axes = plt.subplots(2, len(cells), figsize=(3.0 * len(cells), 7.0), squeeze=False)
     for j, c in enumerate(cells):
         best = c.best_run()
         env = best.spec.env
@@ -202,11 +288,18 @@ def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path
         curve = np.asarray(best.curves.get("targets_found", []), dtype=np.float64)
         if curve.size:
             axes[1][j].plot(np.arange(1, curve.size + 1), smooth(curve, _window(curve.size)), lw=1)
-        axes[1][j].set_xlabel("episode", fontsize=8)
-        axes[1][j].set_ylabel("targets found", fontsize=8)
+        axes[1][j].set_xlabel("training episode", fontsize=8)
+        axes[1][j].set_ylabel("targets found per episode", fontsize=8)
         axes[1][j].tick_params(labelsize=7)
     fig.suptitle(f"fig16: best run per algorithm (invalid = {conciseness.METRIC})")
-    fig.tight_layout()
+    n_agents = max(np.asarray(c.best_run().trajectory["positions"]).shape[1] for c in cells)
+    text = (
+        "Top: the best run's whole greedy episode (each agent's path, dot: its last position; "
+        "area m × n in units); invalid: share of agent steps whose detection disk senses no "
+        "ground unsensed before. Bottom: its training curve, trailing moving average over 1/50 "
+        "of its episodes."
+    )
+    _caption(fig, text, _state_handles(n_agents))
     return _save(fig, path)
 
 
@@ -281,7 +374,7 @@ def section_figures(res: SectionResult) -> dict[str, Path]:
         figs["fig15"] = plot_curves(
             [g for g in groups if g[0] not in HEURISTICS],
             out_dir / "fig15.png",
-            "fig15: algorithms, 3 x 15 distributed",
+            "fig15: algorithms, N_R = 3, N_T = 15, distributed mode",
             keys3,
             references=[g for g in groups if g[0] in HEURISTICS],
         )
