@@ -167,7 +167,13 @@ def select_nearest(records: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
     return tuple(s["reading"] for s in order[:N_SELECTED])
 
 
-STUDY = Study(READINGS_SECTION, READINGS, select_nearest)
+# Amendment 2: the random walk under each boundary rule at the full budget's seeds too.
+STUDY = Study(
+    READINGS_SECTION,
+    READINGS,
+    select_nearest,
+    full_references=("random-clip", "random-once", "random-reflect"),
+)
 
 
 ENTROPY_EPISODES = 5  # final-protocol episodes per run (≈ 6 000 agent steps at T_max = 400)

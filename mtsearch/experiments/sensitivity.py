@@ -118,6 +118,7 @@ class Study:
     readings: tuple[Reading, ...]
     # The stage (b) readings from stage (a)'s cell records (as `_records` builds them).
     select: Callable[[Sequence[Mapping[str, Any]]], tuple[str, ...]]
+    full_references: tuple[str, ...] = ()  # references also run at stage (b), never selected
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -191,8 +192,10 @@ def screening_cells(profile: Profile, seeds: int | None = None, study: Study = S
 def full_cells(
     profile: Profile, selected: Sequence[str], seeds: int | None = None, study: Study = STUDY
 ) -> list[Cell]:
-    """Stage (b): the default reading (the Table 3 runs) and the selected alternatives."""
-    return [reading_cell(profile, n, "full", seeds, study) for n in (DEFAULT, *selected)]
+    """Stage (b): the default reading (the Table 3 runs), the selected alternatives and the
+    study's references at that budget."""
+    names = (DEFAULT, *selected, *study.full_references)
+    return [reading_cell(profile, n, "full", seeds, study) for n in names]
 
 
 # --- scoring and selection ---------------------------------------------------------------
@@ -348,7 +351,7 @@ def _band_checks(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     row = load_paper().tables["table3"].row({"omega2": 0.95})
     out = []
     for rec in records:
-        if rec["where"].get("stage") != "full":
+        if rec["where"].get("stage") != "full" or rec.get("reference"):
             continue
         for metric in ("succ", "avg_tgt"):
             c = bands.check_value(row, metric, _stat(rec, metric), "5.2.1")

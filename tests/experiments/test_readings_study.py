@@ -96,7 +96,9 @@ def test_study_trains_both_stages_once_and_writes_its_data(tmp_path):
     data = res.data
     assert set(data["selected"][:2]) == {"s6-reflect", "s6-once"}
     assert len(data["selected"]) == 3
-    assert [r["reading"] for r in data["full"]] == ["default", *data["selected"]]
+    refs = ["random-clip", "random-once", "random-reflect"]
+    assert [r["reading"] for r in data["full"]] == ["default", *data["selected"], *refs]
+    assert all(r["reference"] for r in data["full"][4:])
     assert {b["reading"] for b in data["table3_band"]} == {"default", *data["selected"]}
     assert set(data["reached"]) <= set(data["selected"])
     store = RunStore(tmp_path / "runs")
