@@ -16,6 +16,7 @@ ALGORITHMS: dict[str, str] = {
     "qmix": "mtsearch.algos.marl.qmix:ALGORITHM",
     "qtran": "mtsearch.algos.marl.qtran:ALGORITHM",
     "maven": "mtsearch.algos.marl.maven:ALGORITHM",
+    "mappo": "mtsearch.algos.mappo:ALGORITHM",
     "random": "mtsearch.algos.heuristics:RANDOM",
     "sweep": "mtsearch.algos.heuristics:SWEEP",
     "sweep-cover": "mtsearch.algos.heuristics:SWEEP_COVER",

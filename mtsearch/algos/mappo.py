@@ -1,0 +1,836 @@
+"""MAPPO (Yu et al. 2022, "The Surprising Effectiveness of PPO in Cooperative Multi-Agent
+Games"), trained as a population beside the paper's six algorithms.
+
+A recurrent actor (MLP → GRU → categorical head) shared by a run's agents, on the inputs of the
+REINFORCE policy (observation, one-hot agent id, one-hot last action); a centralised critic
+V(s) on the env's global state; GAE(γ, λ) on the team reward; the clipped surrogate objective
+with an entropy bonus; a clipped Huber value loss on ValueNorm-normalised returns; per-network
+grad-norm clipping and Adam; `ppo_epoch` epochs over each batch of episodes, the GRU trained
+on chunks of `data_chunk_length` steps from the hidden states the rollout saw (MAPPO's
+recurrent generator with one mini-batch). Defaults are MAPPO's (onpolicy/config.py); see
+docs/interpretations.md for each value's source and where this task differs.
+
+K runs (seeds) that share the env shapes and the config train in one population: their
+parameters are stacked on a leading axis [K, ...], so one batched matmul serves every run
+and runs' gradients stay disjoint. Each run plays `rollout_threads` episodes per batch (its
+n_rollout_threads envs), all K·E envs in one numba BatchedSearchEnv, one torch call per step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from mtsearch import rng
+from mtsearch.algos.partial import (
+    CHECKPOINT_EVERY,
+    PartialStateError,
+    load_partial,
+    partial_path,
+    save_partial,
+)
+from mtsearch.algos.policy import fill_inputs, input_dim
+from mtsearch.algos.registry import population_specs
+from mtsearch.algos.reinforce import TrainingDiverged, check_device, single_thread
+from mtsearch.games import GAMES, make_env
+from mtsearch.protocol import (
+    CHECKPOINT_STREAM,
+    FINAL_STREAM,
+    TRAIN_STREAM,
+    best_trajectory,
+    checkpoint_episodes,
+    episode_summary,
+    run_episodes,
+)
+from mtsearch.runs import build_result, typed_episodes
+from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
+
+CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
+# Learner diagnostics of each PPO batch, stored on each of the batch's episodes.
+DIAGNOSTIC_KEYS = ("policy_loss", "value_loss", "entropy", "actor_grad_norm", "critic_grad_norm")
+PARTIAL_TRAINER, PARTIAL_VERSION = "mappo-population", 1
+# Action draws of a training batch: a generator keyed (seed, SAMPLE_STREAM, batch), so the
+# draws need no state of their own to checkpoint.
+SAMPLE_STREAM = 3 << 20
+
+
+@dataclass(frozen=True)
+class MappoConfig:
+    """MAPPO hyper-parameters; defaults from marlbenchmark/on-policy onpolicy/config.py unless
+    said otherwise (γ is the env's, EnvConfig.gamma)."""
+
+    episodes: int = 10000  # training episodes per run (the paper's M_e)
+    game: str = "search"  # "search": the run's EnvConfig; else a published game (mtsearch.games)
+    rollout_threads: int = 10  # episodes per PPO batch (--n_rollout_threads; 32 there)
+    lr: float = 5e-4  # --lr (actor Adam)
+    critic_lr: float = 5e-4  # --critic_lr
+    opti_eps: float = 1e-5  # --opti_eps (Adam ε)
+    # --ppo_epoch is 15 there (SMAC's easy maps); the MAPPO paper advises 10 or 5 epochs on
+    # difficult tasks, and 5 keeps 5 seeds x 10 000 episodes near an hour on 2 CPU cores.
+    ppo_epoch: int = 5
+    data_chunk_length: int = 10  # --data_chunk_length (GRU training chunks)
+    clip_param: float = 0.2  # --clip_param (ratio and value clipping)
+    entropy_coef: float = 0.01  # --entropy_coef
+    value_loss_coef: float = 1.0  # --value_loss_coef
+    max_grad_norm: float = 10.0  # --max_grad_norm (per network)
+    gae_lambda: float = 0.95  # --gae_lambda
+    huber_delta: float = 10.0  # --huber_delta
+    hidden: int = 64  # --hidden_size
+    gain: float = 0.01  # --gain (orthogonal init gain of the action head)
+    # Not MAPPO's (float32 there): bfloat16 matmuls with float32 accumulation (torch.autocast;
+    # norms, softmax and losses stay float32) halve the update's time on this CPU.
+    matmul_precision: str = "bfloat16"
+    checkpoints: int = 51  # paper protocol: before training and after every episodes/50
+    final_episodes: int = 500  # final protocol: greedy episodes of the trained actor
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        check_int(o, "episodes", self.episodes, 1, 10**8)
+        check_choice(o, "game", self.game, ("search", *GAMES))
+        check_int(o, "rollout_threads", self.rollout_threads, 1, 4096)
+        if self.episodes % self.rollout_threads:
+            fail(
+                o,
+                "episodes",
+                self.episodes,
+                f"a multiple of rollout_threads ({self.rollout_threads})",
+            )
+        check_real(o, "lr", self.lr, 0.0, 1.0, lo_open=True)
+        check_real(o, "critic_lr", self.critic_lr, 0.0, 1.0, lo_open=True)
+        check_real(o, "opti_eps", self.opti_eps, 0.0, 1.0, lo_open=True)
+        check_int(o, "ppo_epoch", self.ppo_epoch, 1, 1000)
+        check_int(o, "data_chunk_length", self.data_chunk_length, 1, 10**6)
+        check_real(o, "clip_param", self.clip_param, 0.0, 1.0, lo_open=True)
+        check_real(o, "entropy_coef", self.entropy_coef, 0.0, 10.0)
+        check_real(o, "value_loss_coef", self.value_loss_coef, 0.0, 100.0, lo_open=True)
+        check_real(o, "max_grad_norm", self.max_grad_norm, 0.0, lo_open=True)
+        check_real(o, "gae_lambda", self.gae_lambda, 0.0, 1.0)
+        check_real(o, "huber_delta", self.huber_delta, 0.0, lo_open=True)
+        check_int(o, "hidden", self.hidden, 1, 4096)
+        check_real(o, "gain", self.gain, 0.0, 100.0, lo_open=True)
+        check_choice(o, "matmul_precision", self.matmul_precision, ("float32", "bfloat16"))
+        check_int(o, "checkpoints", self.checkpoints, 2, self.episodes + 1)
+        check_int(o, "final_episodes", self.final_episodes, 1, 10**7)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> MappoConfig:
+        if not isinstance(data, dict):
+            fail(cls.__name__, "from_dict", data, "a mapping of field names to values")
+        reject_unknown(cls.__name__, data, [f.name for f in dataclasses.fields(cls)])
+        return cls(**data)
+
+
+# Networks -----------------------------------------------------------------------------------
+# Parameters of K runs stacked on a leading axis; linear weights stored [K, in, out] so that
+# torch.baddbmm applies every run's layer to its own rows [K, R, in] at once.
+
+
+def _orthogonal(g: torch.Generator, out_dim: int, in_dim: int, gain: float) -> np.ndarray:
+    w = torch.empty(out_dim, in_dim)
+    torch.nn.init.orthogonal_(w, gain=gain, generator=g)
+    return w.T.numpy()  # [in, out]
+
+
+def _mlp_base(g, prefix: str, in_dim: int, hidden: int) -> dict[str, np.ndarray]:
+    """MAPPO's MLPBase with layer_N = 1: LayerNorm(input), then two Linear → ReLU → LayerNorm
+    (orthogonal init, gain calculate_gain('relu') = √2, zero biases)."""
+    relu = math.sqrt(2.0)
+    return {
+        f"{prefix}.norm_in.w": np.ones((1, in_dim), np.float32),
+        f"{prefix}.norm_in.b": np.zeros((1, in_dim), np.float32),
+        f"{prefix}.fc1.w": _orthogonal(g, hidden, in_dim, relu),
+        f"{prefix}.fc1.b": np.zeros((1, hidden), np.float32),
+        f"{prefix}.norm1.w": np.ones((1, hidden), np.float32),
+        f"{prefix}.norm1.b": np.zeros((1, hidden), np.float32),
+        f"{prefix}.fc2.w": _orthogonal(g, hidden, hidden, relu),
+        f"{prefix}.fc2.b": np.zeros((1, hidden), np.float32),
+        f"{prefix}.norm2.w": np.ones((1, hidden), np.float32),
+        f"{prefix}.norm2.b": np.zeros((1, hidden), np.float32),
+    }
+
+
+def init_weights(seed: int, in_dim: int, state_dim: int, hidden: int, n_actions: int, gain):
+    """One run's (actor, critic) parameters, drawn from a generator seeded by the run's seed."""
+    g = torch.Generator().manual_seed(int(seed))
+    actor = _mlp_base(g, "base", in_dim, hidden)
+    actor.update(
+        {
+            # RNNLayer: nn.GRU with orthogonal weights and zero biases, then a LayerNorm.
+            "gru.w_ih": _orthogonal(g, 3 * hidden, hidden, 1.0),
+            "gru.b_ih": np.zeros((1, 3 * hidden), np.float32),
+            "gru.w_hh": _orthogonal(g, 3 * hidden, hidden, 1.0),
+            "gru.b_hh": np.zeros((1, 3 * hidden), np.float32),
+            "gru.norm.w": np.ones((1, hidden), np.float32),
+            "gru.norm.b": np.zeros((1, hidden), np.float32),
+            "head.w": _orthogonal(g, n_actions, hidden, gain),
+            "head.b": np.zeros((1, n_actions), np.float32),
+        }
+    )
+    critic = _mlp_base(g, "base", state_dim, hidden)
+    critic.update(
+        {"v_out.w": _orthogonal(g, 1, hidden, 1.0), "v_out.b": np.zeros((1, 1), np.float32)}
+    )
+    return actor, critic
+
+
+def _stack(weights: list[dict[str, np.ndarray]], device) -> dict[str, torch.Tensor]:
+    return {
+        n: torch.tensor(np.stack([w[n] for w in weights]), device=device).requires_grad_(True)
+        for n in weights[0]
+    }
+
+
+def _linear(p: dict[str, torch.Tensor], name: str, x: torch.Tensor) -> torch.Tensor:
+    return torch.baddbmm(p[f"{name}.b"], x, p[f"{name}.w"])
+
+
+def _norm(p: dict[str, torch.Tensor], name: str, x: torch.Tensor) -> torch.Tensor:
+    return torch.addcmul(p[f"{name}.b"], F.layer_norm(x, x.shape[-1:]), p[f"{name}.w"])
+
+
+def base_features(p: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    """MLPBase features [K, R, H] of inputs [K, R, D]."""
+    x = _norm(p, "base.norm_in", x)
+    x = _norm(p, "base.norm1", torch.relu(_linear(p, "base.fc1", x)))
+    return _norm(p, "base.norm2", torch.relu(_linear(p, "base.fc2", x)))
+
+
+def gru_step(p: dict[str, torch.Tensor], gi: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """One GRU update (torch's gate order r, z, n) from input pre-activations gi [K, R, 3H]."""
+    gh = torch.baddbmm(p["gru.b_hh"], h, p["gru.w_hh"])
+    hd = h.shape[-1]
+    rz = torch.sigmoid(gi[..., : 2 * hd] + gh[..., : 2 * hd])
+    r, z = rz[..., :hd], rz[..., hd:]
+    n = torch.tanh(gi[..., 2 * hd :] + r * gh[..., 2 * hd :])
+    return n + z * (h - n)
+
+
+def actor_step(p, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Logits [K, R, A] and the next hidden state for one step of inputs x [K, R, I]."""
+    gi = torch.baddbmm(p["gru.b_ih"], base_features(p, x), p["gru.w_ih"])
+    h = gru_step(p, gi, h)
+    return _linear(p, "head", _norm(p, "gru.norm", h)), h
+
+
+def actor_chunks(p, xs: torch.Tensor, h0: torch.Tensor) -> torch.Tensor:
+    """Logits [K, L, R, A] of chunks xs [K, L, R, I] that start from hidden states h0 [K, R, H]."""
+    k, length, r, i = xs.shape
+    gi = torch.baddbmm(p["gru.b_ih"], base_features(p, xs.reshape(k, length * r, i)), p["gru.w_ih"])
+    h, hs = h0, []
+    for g in gi.reshape(k, length, r, -1).unbind(1):
+        h = gru_step(p, g, h)
+        hs.append(h)
+    out = _norm(p, "gru.norm", torch.cat(hs, dim=1))
+    return _linear(p, "head", out).reshape(k, length, r, -1)
+
+
+def critic_values(p, states: torch.Tensor) -> torch.Tensor:
+    """Normalised values [K, R] of global states [K, R, S]."""
+    return _linear(p, "v_out", base_features(p, states)).squeeze(-1)
+
+
+def matmul_precision(device: torch.device, precision: str):
+    """The context every network call runs in: bfloat16 matmuls, or plain float32."""
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bfloat16")
+
+
+# Learner parts ------------------------------------------------------------------------------
+
+
+class StackedAdam:
+    """torch.optim.Adam (β = 0.9, 0.999) on stacked [K, ...] parameters, each run's gradient
+    first clipped to its own global norm max_norm (clip_grad_norm_ applied run by run)."""
+
+    def __init__(self, params: list[torch.Tensor], lr: float, eps: float, max_norm: float):
+        self.params, self.lr, self.eps, self.max_norm = params, lr, eps, max_norm
+        self.beta1, self.beta2 = 0.9, 0.999
+        self.m = [torch.zeros_like(p) for p in params]
+        self.v = [torch.zeros_like(p) for p in params]
+        self.t = 0
+
+    @torch.no_grad()
+    def step(self) -> torch.Tensor:
+        """Clip and apply each run's gradient; returns the norms before clipping [K]."""
+        norms = sum(p.grad.pow(2).sum(dim=tuple(range(1, p.ndim))) for p in self.params).sqrt()
+        if not torch.isfinite(norms).all():
+            raise TrainingDiverged(torch.nonzero(~torch.isfinite(norms)).flatten().tolist())
+        coef = (self.max_norm / (norms + 1e-6)).clamp(max=1.0)
+        self.t += 1
+        bias1, bias2 = 1.0 - self.beta1**self.t, 1.0 - self.beta2**self.t
+        for p, m, v in zip(self.params, self.m, self.v, strict=True):
+            g = p.grad * coef.view((-1,) + (1,) * (p.ndim - 1))
+            m.mul_(self.beta1).add_(g, alpha=1.0 - self.beta1)
+            v.mul_(self.beta2).addcmul_(g, g, value=1.0 - self.beta2)
+            p.addcdiv_(m, v.sqrt() / math.sqrt(bias2) + self.eps, value=-self.lr / bias1)
+            p.grad = None
+        return norms
+
+
+class ValueNorm:
+    """MAPPO's ValueNorm per run: debiased running mean and mean square of the returns
+    (β = 0.99999, one update per mini-batch), variance clamped at 1e-2."""
+
+    beta, epsilon = 0.99999, 1e-5
+
+    def __init__(self, k: int, device) -> None:
+        self.mean = torch.zeros(k, device=device)
+        self.mean_sq = torch.zeros(k, device=device)
+        self.debias = torch.zeros(k, device=device)
+
+    def update(self, returns: torch.Tensor, mask: torch.Tensor) -> None:
+        """returns, mask [K, ...]: each run's masked batch mean and mean square."""
+        dims = tuple(range(1, returns.ndim))
+        count = mask.sum(dim=dims)
+        self.mean.mul_(self.beta).add_((returns * mask).sum(dim=dims) / count * (1 - self.beta))
+        self.mean_sq.mul_(self.beta).add_(
+            (returns.square() * mask).sum(dim=dims) / count * (1 - self.beta)
+        )
+        self.debias.mul_(self.beta).add_(1 - self.beta)
+
+    def _mean_std(self, ndim: int) -> tuple[torch.Tensor, torch.Tensor]:
+        mean = self.mean / self.debias.clamp(min=self.epsilon)
+        var = (self.mean_sq / self.debias.clamp(min=self.epsilon) - mean.square()).clamp(min=1e-2)
+        shape = (-1,) + (1,) * (ndim - 1)
+        return mean.view(shape), var.sqrt().view(shape)
+
+    def normalize(self, x: torch.Tensor) -> torch.Tensor:
+        mean, std = self._mean_std(x.ndim)
+        return (x - mean) / std
+
+    def denormalize(self, x: torch.Tensor) -> torch.Tensor:
+        mean, std = self._mean_std(x.ndim)
+        return x * std + mean
+
+
+def gae(rewards, values, valid, gamma, lam) -> torch.Tensor:
+    """GAE advantages [K, T, E] from rewards, denormalised values and the valid mask [K, T, E]
+    (γ [K]); the value after an episode's last step is 0 (every end is terminal: the global
+    state carries t / T_max, so the time limit is part of the state)."""
+    t_max = rewards.shape[1]
+    g = gamma.view(-1, 1)
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(rewards[:, 0])
+    for t in range(t_max - 1, -1, -1):
+        nxt = values[:, t + 1] * valid[:, t + 1] if t + 1 < t_max else torch.zeros_like(last)
+        delta = rewards[:, t] + g * nxt - values[:, t]
+        live_next = valid[:, t + 1] if t + 1 < t_max else torch.zeros_like(last)
+        last = (delta + g * lam * live_next * last) * valid[:, t]
+        adv[:, t] = last
+    return adv
+
+
+def huber(e: torch.Tensor, delta: float) -> torch.Tensor:
+    a = e.abs()
+    return torch.where(a <= delta, 0.5 * e.square(), delta * (a - 0.5 * delta))
+
+
+def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Per-run mean [K] of x over the entries where mask is 1."""
+    dims = tuple(range(1, x.ndim))
+    return (x * mask).sum(dim=dims) / mask.sum(dim=dims).clamp(min=1.0)
+
+
+# Greedy play for the protocols --------------------------------------------------------------
+
+
+class MappoGreedyPolicy:
+    """argmax of the actor's logits, for the evaluation protocols (protocol.GreedyPolicy)."""
+
+    def __init__(self, actor: dict[str, torch.Tensor], n_actions: int, precision: str) -> None:
+        self.actor = {n: t.detach() for n, t in actor.items()}
+        self.n_actions, self.precision = n_actions, precision
+
+    def reset(self, runs: np.ndarray) -> None:
+        runs = np.asarray(runs)
+        # One run in all envs: its weights once, rows [1, B·N]; else per-env weights [B, N].
+        self._flat = bool(np.all(runs == runs[0]))
+        idx = torch.as_tensor(runs[:1] if self._flat else runs)
+        self._p = {n: t[idx.to(t.device)] for n, t in self.actor.items()}
+        self._h = None
+        self._last = None
+        self._x = None
+
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        b, n, d = obs.shape
+        if self._last is None:
+            self._last = np.full((b, n), -1, dtype=np.int64)
+            self._x = np.zeros((b, n, input_dim(d, n, self.n_actions)), dtype=np.float32)
+        fill_inputs(obs, self._last, np.ones(b, dtype=np.bool_), self._x)
+        shape = (1, b * n, self._x.shape[-1]) if self._flat else self._x.shape
+        dev = self._p["head.w"].device
+        x = torch.from_numpy(self._x.reshape(shape)).to(dev)
+        if self._h is None:
+            self._h = torch.zeros(shape[0], shape[1], self._p["gru.w_hh"].shape[1], device=dev)
+        with torch.no_grad(), matmul_precision(dev, self.precision):
+            logits, self._h = actor_step(self._p, x, self._h)
+        self._last = logits.argmax(dim=-1).reshape(b, n).cpu().numpy().astype(np.int64)
+        return self._last
+
+
+def play_game(policy: MappoGreedyPolicy, game: str, runs: np.ndarray, n_episodes: int) -> dict:
+    """Greedy episodes [len(runs), n] of a (deterministic) published game; targets_found = 1
+    when the return is the game's optimum."""
+    start = time.perf_counter()
+    b = len(runs) * n_episodes
+    env = make_env(game, num_envs=b)
+    obs = env.reset()
+    policy.reset(np.repeat(runs, n_episodes))
+    total = np.zeros(b)
+    while not env.done.all():
+        obs, reward, _, _, _ = env.step(policy.act(obs, ~env.done))
+        total += reward
+    found = (total >= env.optimum - 1e-6).astype(np.int64)
+    out = {
+        "targets_found": found,
+        "reward": total,
+        "length": env.t,
+        "wall_ms": np.full(b, 1000.0 * (time.perf_counter() - start) / b),
+        "success": found == 1,
+    }
+    return {key: v.reshape(len(runs), n_episodes) for key, v in out.items()}
+
+
+# Registry object and trainer ----------------------------------------------------------------
+
+
+class Mappo:
+    """The registry object of "mappo"."""
+
+    name = "mappo"
+    config_cls = MappoConfig
+
+    def population_key(self, spec) -> tuple:
+        """Runs train together when the env shapes and every MAPPO setting agree."""
+        cfg = MappoConfig.from_dict(dict(spec.algo_config))
+        env = spec.env
+        shape = (env.n_agents, env.n_targets, env.max_steps, env.n_actions)
+        settings = json.dumps(cfg.to_dict(), sort_keys=True)
+        return (self.name, shape if cfg.game == "search" else cfg.game, settings)
+
+    def train(
+        self,
+        specs,
+        device="cpu",
+        progress: Callable[[int], None] | None = None,
+        checkpoint_dir: str | os.PathLike[str] | None = None,
+        checkpoint_every: int = CHECKPOINT_EVERY,
+    ) -> Iterator:
+        """Train the specs (one population) and yield each run's RunResult when final.
+
+        With a checkpoint_dir the population's state is saved there every checkpoint_every
+        training episodes and once trained, and a call with the same specs resumes from it;
+        the caller removes it (`partial.discard_partial`) once the results are stored.
+        """
+        specs = population_specs(self, specs)
+        # One thread from the start: the orthogonal init's QR rounds by the thread count too.
+        with single_thread():
+            trainer = MappoTrainer(
+                specs, check_device(device), progress, checkpoint_dir, checkpoint_every
+            )
+            trainer.train()
+        for r in range(len(specs)):
+            with single_thread():
+                yield trainer.result(r)
+
+
+class MappoTrainer:
+    """Trains one population of MAPPO runs (see the module docstring)."""
+
+    def __init__(self, specs, device, progress, checkpoint_dir, checkpoint_every) -> None:
+        from mtsearch.env import BatchedSearchEnv
+
+        check_int("MappoTrainer", "checkpoint_every", checkpoint_every, 1)
+        self.specs, self.device, self.progress = specs, torch.device(device), progress
+        self.checkpoint_every = checkpoint_every
+        self.cfg = cfg = MappoConfig.from_dict(dict(specs[0].algo_config))
+        self.seeds = [s.seed for s in specs]
+        self.members = [s.key for s in specs]
+        self.partial = None
+        if checkpoint_dir is not None:
+            if len(set(self.members)) != len(self.members):
+                fail("mappo", "specs", [s.name for s in specs], "distinct runs to checkpoint")
+            self.partial = partial_path(checkpoint_dir, self.members)
+        self.k, e = len(specs), cfg.rollout_threads
+        self.search = cfg.game == "search"
+        if self.search:
+            env0 = specs[0].env
+            configs = [s.env for s in specs for _ in range(e)]
+            # Env (k, e) draws from stream key (seed_k, TRAIN_STREAM + e), one numba env for all.
+            self.env = BatchedSearchEnv(configs, seed=[s for s in self.seeds for _ in range(e)])
+            streams = np.tile(TRAIN_STREAM + np.arange(e), self.k)
+            self.env.set_rng_state(rng.new_streams(np.repeat(self.seeds, e), streams))
+            self.n, self.n_act, self.t_max = env0.n_agents, env0.n_actions, env0.max_steps
+            gamma = [s.env.gamma for s in specs]
+        else:
+            self.env = make_env(cfg.game, num_envs=self.k * e)
+            self.n, self.n_act, self.t_max = (
+                self.env.n_agents,
+                self.env.n_actions,
+                self.env.max_steps,
+            )
+            gamma = [self.env.gamma] * self.k
+        self.gamma = torch.tensor(gamma, dtype=torch.float32, device=self.device)
+        self.state_dim = self.env.state_dim
+        self.in_dim = input_dim(self.env.observation_dim, self.n, self.n_act)
+        weights = [
+            init_weights(s, self.in_dim, self.state_dim, cfg.hidden, self.n_act, cfg.gain)
+            for s in self.seeds
+        ]
+        self.actor = _stack([a for a, _ in weights], self.device)
+        self.critic = _stack([c for _, c in weights], self.device)
+        self.actor_opt = StackedAdam(
+            list(self.actor.values()), cfg.lr, cfg.opti_eps, cfg.max_grad_norm
+        )
+        self.critic_opt = StackedAdam(
+            list(self.critic.values()), cfg.critic_lr, cfg.opti_eps, cfg.max_grad_norm
+        )
+        self.value_norm = ValueNorm(self.k, self.device)
+        # Published games have no discovery step.
+        self.curve_keys = tuple(k for k in CURVE_KEYS if self.search or k != "discovery_step")
+        self.curves = {
+            key: np.zeros((self.k, cfg.episodes)) for key in self.curve_keys + DIAGNOSTIC_KEYS
+        }
+        self.ckpt_at = checkpoint_episodes(cfg.episodes, cfg.checkpoints)
+        self.ckpt = {key: [] for key in self.curve_keys + ("success",)}
+        self.wall_s = 0.0
+
+    # Training loop ---------------------------------------------------------------------------
+
+    def train(self) -> None:
+        start = time.perf_counter()
+        cfg, e = self.cfg, self.cfg.rollout_threads
+        first, ckpt, before = self._resume()
+        if first and self.progress is not None:
+            self.progress(self.k * first)
+        for episode in range(first, cfg.episodes, e):
+            while ckpt < len(self.ckpt_at) and self.ckpt_at[ckpt] <= episode:
+                self._checkpoint(ckpt)
+                ckpt += 1
+            self._batch(episode)
+            done, every = episode + e, self.checkpoint_every
+            if done < cfg.episodes and done // every > episode // every:
+                self._save(done, ckpt, before + time.perf_counter() - start)
+            if self.progress is not None:
+                self.progress(self.k * e)
+        while ckpt < len(self.ckpt_at):
+            self._checkpoint(ckpt)
+            ckpt += 1
+        self.wall_s = before + time.perf_counter() - start
+        if first < cfg.episodes:
+            # Trained: a kill during the final protocol (results) then costs no training.
+            self._save(cfg.episodes, ckpt, self.wall_s)
+
+    def _rollout(self, episode: int) -> dict[str, Any]:
+        """Play one batch: E episodes per run, actions sampled from the actor."""
+        k, e, n, dev, t_max = self.k, self.cfg.rollout_threads, self.n, self.device, self.t_max
+        chunk = self.cfg.data_chunk_length
+        t_pad = -(-t_max // chunk) * chunk  # whole chunks; steps past T_max are invalid
+        rows = e * n
+        # Each run's uniforms for its whole batch, from a generator keyed on (seed, batch).
+        batch = episode // e
+        u = np.stack(
+            [
+                np.random.default_rng([s, SAMPLE_STREAM, batch]).random((t_max, rows))
+                for s in self.seeds
+            ]
+        )
+        xs = np.zeros((k, t_pad, rows, self.in_dim), dtype=np.float32)
+        h0 = torch.zeros(k, t_pad // chunk, rows, self.cfg.hidden, device=dev)
+        acts = np.zeros((k, t_pad, rows), dtype=np.int64)
+        logp = torch.zeros(k, t_pad, rows, device=dev)
+        states = np.zeros((k, t_pad, e, self.state_dim), dtype=np.float32)
+        rewards = np.zeros((k, t_pad, e), dtype=np.float32)
+        valid = np.zeros((k, t_pad, e), dtype=np.float32)
+        obs = self.env.reset()
+        last = np.full((k * e, n), -1, dtype=np.int64)
+        step_x = np.zeros((k * e, n, self.in_dim), dtype=np.float32)
+        h = torch.zeros(k, rows, self.cfg.hidden, device=dev)
+        total = np.zeros(k * e)
+        with torch.no_grad(), matmul_precision(dev, self.cfg.matmul_precision):
+            for t in range(t_max):
+                active = ~np.asarray(self.env.done)
+                if not active.any():
+                    break
+                fill_inputs(obs, last, active, step_x)
+                xs[:, t] = step_x.reshape(k, rows, -1)
+                states[:, t] = self.env.state().reshape(k, e, -1)
+                valid[:, t] = active.reshape(k, e)
+                if t % chunk == 0:
+                    h0[:, t // chunk] = h
+                logits, h = actor_step(self.actor, torch.from_numpy(xs[:, t]).to(dev), h)
+                logp_all = torch.log_softmax(logits.float(), dim=-1)
+                cdf = logp_all.exp().cumsum(dim=-1).cpu().numpy()
+                a = (cdf < u[:, t, :, None]).sum(axis=-1).clip(max=self.n_act - 1)
+                acts[:, t] = a
+                logp[:, t] = logp_all.gather(-1, torch.from_numpy(a).to(dev)[..., None])[..., 0]
+                last = a.reshape(k * e, n)
+                obs, reward, _, _, _ = self.env.step(last)
+                rewards[:, t] = reward.reshape(k, e)
+                total += reward
+            # The critic reads no hidden state: all steps' values in one call.
+            states_t = torch.from_numpy(states).to(dev)
+            values = critic_values(self.critic, states_t.reshape(k, -1, self.state_dim)).float()
+        return {
+            "xs": torch.from_numpy(xs).to(dev),
+            "h0": h0,
+            "acts": torch.from_numpy(acts).to(dev),
+            "logp": logp,
+            "states": states_t,
+            "values": values.reshape(k, t_pad, e),
+            "rewards": torch.from_numpy(rewards).to(dev),
+            "valid": torch.from_numpy(valid).to(dev),
+            "total": total,
+        }
+
+    def _batch(self, episode: int) -> None:
+        t0 = time.perf_counter()
+        cfg, k, e, n = self.cfg, self.k, self.cfg.rollout_threads, self.n
+        b = self._rollout(episode)
+        valid = b["valid"]  # [K, T, E]
+        with torch.no_grad():
+            v_old = self.value_norm.denormalize(b["values"])
+            adv = gae(b["rewards"], v_old, valid, self.gamma, cfg.gae_lambda)
+            returns = adv + v_old
+            # MAPPO normalises the advantages over the whole batch (here: each run's).
+            mean = masked_mean(adv, valid).view(-1, 1, 1)
+            std = (masked_mean((adv - mean).square(), valid).sqrt()).view(-1, 1, 1)
+            adv_n = (adv - mean) / (std + 1e-5)
+        # Per agent row (e, i): the team's advantage; chunks of L steps, time-major within.
+        agent_valid = valid.repeat_interleave(n, dim=2)  # [K, T, E·N]
+        agent_adv = adv_n.repeat_interleave(n, dim=2)
+        chunks = b["h0"].shape[1]
+
+        def by_chunk(x: torch.Tensor) -> torch.Tensor:
+            """[K, C·L, R, ...] → [K, L, C·R, ...]: chunk c's rows after chunk c-1's."""
+            shape = x.shape
+            x = x.reshape(k, chunks, cfg.data_chunk_length, *shape[2:]).transpose(1, 2)
+            return x.reshape(k, cfg.data_chunk_length, chunks * shape[2], *shape[3:])
+
+        xs, acts, logp_old = by_chunk(b["xs"]), by_chunk(b["acts"]), by_chunk(b["logp"])
+        mask, advantage = by_chunk(agent_valid), by_chunk(agent_adv)
+        h0 = b["h0"].reshape(k, -1, cfg.hidden)
+        flat = (k, -1)
+        states = b["states"].reshape(k, -1, b["states"].shape[-1])
+        v_mask, v_pred_old, ret = (
+            valid.reshape(flat),
+            b["values"].reshape(flat),
+            returns.reshape(flat),
+        )
+        stats = {key: torch.zeros(k, device=self.device) for key in DIAGNOSTIC_KEYS}
+        for _ in range(cfg.ppo_epoch):
+            # Actor: clipped surrogate and entropy bonus over the valid agent steps.
+            with matmul_precision(self.device, cfg.matmul_precision):
+                logits = actor_chunks(self.actor, xs, h0).float()
+            logp_all = torch.log_softmax(logits, dim=-1)
+            logp_new = logp_all.gather(-1, acts[..., None])[..., 0]
+            ratio = torch.exp(logp_new - logp_old)
+            surr = torch.min(
+                ratio * advantage,
+                ratio.clamp(1.0 - cfg.clip_param, 1.0 + cfg.clip_param) * advantage,
+            )
+            policy_loss = -masked_mean(surr, mask)
+            entropy = masked_mean(-(logp_all.exp() * logp_all).sum(dim=-1), mask)
+            (policy_loss - cfg.entropy_coef * entropy).sum().backward()
+            actor_norm = self._step(self.actor_opt, episode)
+            # Critic: clipped Huber loss on the ValueNorm-normalised returns.
+            self.value_norm.update(ret, v_mask)
+            target = self.value_norm.normalize(ret)
+            with matmul_precision(self.device, cfg.matmul_precision):
+                v = critic_values(self.critic, states).float()
+            v_clipped = v_pred_old + (v - v_pred_old).clamp(-cfg.clip_param, cfg.clip_param)
+            loss = torch.max(
+                huber(target - v, cfg.huber_delta), huber(target - v_clipped, cfg.huber_delta)
+            )
+            value_loss = masked_mean(loss, v_mask)
+            (cfg.value_loss_coef * value_loss).sum().backward()
+            critic_norm = self._step(self.critic_opt, episode)
+            for key, val in zip(
+                DIAGNOSTIC_KEYS,
+                (policy_loss, value_loss, entropy, actor_norm, critic_norm),
+                strict=True,
+            ):
+                stats[key] += val.detach() / cfg.ppo_epoch
+        wall = time.perf_counter() - t0
+        if self.search:
+            res = episode_summary(self.env, b["total"], wall)
+        else:
+            res = {
+                "targets_found": (b["total"] >= self.env.optimum - 1e-6).astype(np.int64),
+                "reward": b["total"],
+                "length": self.env.t,
+                "wall_ms": np.full(k * e, 1000.0 * wall / (k * e)),
+            }
+        cols = slice(episode, episode + e)
+        for key in self.curve_keys:
+            self.curves[key][:, cols] = np.asarray(res[key]).reshape(k, e)
+        for key, val in stats.items():
+            self.curves[key][:, cols] = val.cpu().numpy()[:, None]
+
+    def _step(self, opt: StackedAdam, episode: int) -> torch.Tensor:
+        try:
+            return opt.step()
+        except TrainingDiverged as err:
+            r = err.runs[0]
+            kept = f"; its last saved state is kept in {self.partial}" if self.partial else ""
+            raise TrainingDiverged(
+                err.runs,
+                f"run {self.members[r]} diverged in the batch from training episode {episode}: "
+                f"its gradient norm is not finite; no update applied{kept}",
+            ) from None
+
+    # Protocols and results -------------------------------------------------------------------
+
+    def _evaluate(self, stream: int, n_episodes: int, runs: np.ndarray) -> dict:
+        policy = MappoGreedyPolicy(self.actor, self.n_act, self.cfg.matmul_precision)
+        if not self.search:
+            return play_game(policy, self.cfg.game, runs, n_episodes)
+        configs = [self.specs[r].env for r in runs]
+        seeds = [self.seeds[r] for r in runs]
+        if len(runs) == 1:  # run_episodes then plays the policy's run 0: make that runs[0]
+            policy = _OneRun(policy, int(runs[0]))
+        return run_episodes(policy, configs, seeds, stream, n_episodes)
+
+    def _checkpoint(self, c: int) -> None:
+        res = self._evaluate(CHECKPOINT_STREAM + c, 1, np.arange(self.k))
+        for key in self.ckpt:
+            self.ckpt[key].append(res[key][:, 0])
+
+    def result(self, r: int):
+        """Run r's final protocol and its RunResult."""
+        start = time.perf_counter()
+        spec, cfg = self.specs[r], self.cfg
+        final = self._evaluate(FINAL_STREAM, cfg.final_episodes, np.array([r]))
+        final = {key: v[0] for key, v in final.items()}
+        trajectory: dict[str, Any] = {}
+        if self.search:
+            policy = _OneRun(
+                MappoGreedyPolicy(self.actor, self.n_act, self.cfg.matmul_precision), r
+            )
+            trajectory = best_trajectory(policy, spec.env, self.seeds[r], final)
+        checkpoints = {key: np.stack(v, axis=1)[r] for key, v in self.ckpt.items()}
+        checkpoints["episode"] = self.ckpt_at.copy()
+        weights = {f"actor.{n}": t.detach()[r].cpu().numpy() for n, t in self.actor.items()}
+        weights.update({f"critic.{n}": t.detach()[r].cpu().numpy() for n, t in self.critic.items()})
+        # A population's training time is shared evenly between its runs.
+        wall = self.wall_s / self.k + (time.perf_counter() - start)
+        return build_result(
+            spec,
+            curves={key: v[r].copy() for key, v in self.curves.items()},
+            checkpoints=checkpoints,
+            final_episodes=final,
+            trajectory=trajectory,
+            weights=weights,
+            wall_time_s=wall,
+            episodes=cfg.episodes,
+            n_targets=spec.env.n_targets if self.search else 1,
+        )
+
+    # Partial state ---------------------------------------------------------------------------
+
+    def _state(self, ckpt: int) -> dict[str, np.ndarray]:
+        """Everything that carries from one batch to the next, per run (leading axis K)."""
+        state: dict[str, np.ndarray] = {}
+        for net, params, opt in (
+            ("actor", self.actor, self.actor_opt),
+            ("critic", self.critic, self.critic_opt),
+        ):
+            for i, (name, p) in enumerate(params.items()):
+                state[f"{net}.{name}"] = p.detach().cpu().numpy()
+                state[f"{net}.adam_m.{name}"] = opt.m[i].cpu().numpy()
+                state[f"{net}.adam_v.{name}"] = opt.v[i].cpu().numpy()
+            state[f"{net}.adam_t"] = np.full(self.k, opt.t, dtype=np.int64)
+        for name in ("mean", "mean_sq", "debias"):
+            state[f"value_norm.{name}"] = getattr(self.value_norm, name).cpu().numpy()
+        if self.search:
+            state["env.rng"] = self.env.get_rng_state().reshape(self.k, -1, 4)
+        for key, v in self.curves.items():
+            state[f"curve.{key}"] = v
+        for key, cols in self.ckpt.items():
+            arr = typed_episodes({key: np.zeros((self.k, len(self.ckpt_at)))})[key]
+            for c, col in enumerate(cols[:ckpt]):
+                arr[:, c] = col
+            state[f"checkpoint.{key}"] = arr
+        return state
+
+    def _save(self, next_episode: int, ckpt: int, wall_s: float) -> None:
+        if self.partial is None:
+            return
+        meta = {"episode": next_episode, "checkpoints_done": ckpt, "wall_s": wall_s}
+        save_partial(
+            self.partial, PARTIAL_TRAINER, PARTIAL_VERSION, self.members, meta, self._state(ckpt)
+        )
+
+    def _resume(self) -> tuple[int, int, float]:
+        """(first training episode, checkpoints done, wall seconds so far) from the partial
+        file, its state restored; (0, 0, 0.0) without one."""
+        if self.partial is None:
+            return 0, 0, 0.0
+        loaded = load_partial(
+            self.partial, PARTIAL_TRAINER, PARTIAL_VERSION, self.members, self._state(0)
+        )
+        if loaded is None:
+            return 0, 0, 0.0
+        meta, state = loaded
+        first, ckpt, wall = meta.get("episode"), meta.get("checkpoints_done"), meta.get("wall_s")
+        episodes, e = self.cfg.episodes, self.cfg.rollout_threads
+        # Checkpoints due at or before the last batch's first episode were played before it.
+        due = (
+            np.searchsorted(self.ckpt_at, first - e, side="right") if isinstance(first, int) else -1
+        )
+        if not (
+            isinstance(first, int)
+            and 0 < first <= episodes
+            and first % e == 0
+            and ckpt == (len(self.ckpt_at) if first == episodes else due)
+            and isinstance(wall, float)
+            and len(set(state["actor.adam_t"].tolist())) == 1
+        ):
+            raise PartialStateError(f"{self.partial}: inconsistent progress fields {meta!r}")
+        with torch.no_grad():
+            for net, params, opt in (
+                ("actor", self.actor, self.actor_opt),
+                ("critic", self.critic, self.critic_opt),
+            ):
+                for i, (name, p) in enumerate(params.items()):
+                    p.copy_(torch.from_numpy(state[f"{net}.{name}"]))
+                    opt.m[i].copy_(torch.from_numpy(state[f"{net}.adam_m.{name}"]))
+                    opt.v[i].copy_(torch.from_numpy(state[f"{net}.adam_v.{name}"]))
+                opt.t = int(state[f"{net}.adam_t"][0])
+            for name in ("mean", "mean_sq", "debias"):
+                getattr(self.value_norm, name).copy_(torch.from_numpy(state[f"value_norm.{name}"]))
+        if self.search:
+            self.env.set_rng_state(state["env.rng"].reshape(-1, 4))
+        for key in self.curves:
+            self.curves[key][...] = state[f"curve.{key}"]
+        for key in self.ckpt:
+            self.ckpt[key] = [state[f"checkpoint.{key}"][:, c].copy() for c in range(ckpt)]
+        return first, ckpt, wall
+
+
+class _OneRun:
+    """A MappoGreedyPolicy that plays run `run` wherever the protocol asks for run 0."""
+
+    def __init__(self, policy: MappoGreedyPolicy, run: int) -> None:
+        self.policy, self.run = policy, run
+
+    def reset(self, runs: np.ndarray) -> None:
+        self.policy.reset(np.full(len(runs), self.run))
+
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        return self.policy.act(obs, active)
+
+
+ALGORITHM = Mappo()

@@ -1,0 +1,104 @@
+"""Training throughput of MAPPO on the Table 5 config (3 x 15, distributed, T_max 400).
+
+Times the population trainer's PPO batches (rollout + update) for the 5 seeds of a Table 5
+cell trained together, with this project's defaults and with MAPPO's own (ppo_epoch 15,
+float32 matmuls), the greedy evaluation rate, and projects the wall time of 5 seeds x
+10 000 episodes (one worker process, one torch thread) with both protocols.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import torch
+
+from mtsearch.algos.mappo import MappoConfig, MappoGreedyPolicy, MappoTrainer
+from mtsearch.algos.reinforce import single_thread
+from mtsearch.config import EnvConfig
+from mtsearch.protocol import FINAL_STREAM, run_episodes
+from mtsearch.runs import RunSpec
+
+SEEDS = 5
+EPISODES = 10000
+BATCHES = 3  # timed batches after one warm-up batch
+
+
+def _trainer(**config) -> MappoTrainer:
+    cfg = MappoConfig(**config).to_dict()
+    specs = [RunSpec("mappo", EnvConfig(), cfg, seed) for seed in range(SEEDS)]
+    return MappoTrainer(specs, torch.device("cpu"), None, None, 250)
+
+
+def _batch_time(**config) -> tuple[float, float, float]:
+    """(wall s, CPU s) per PPO batch of all SEEDS runs, and the rollout's share of the wall."""
+    tr = _trainer(**config)
+    e = tr.cfg.rollout_threads
+    tr._batch(0)
+    wall, cpu = time.perf_counter(), time.process_time()
+    for b in range(1, BATCHES + 1):
+        tr._batch(b * e)
+    wall, cpu = (time.perf_counter() - wall) / BATCHES, (time.process_time() - cpu) / BATCHES
+    start = time.perf_counter()
+    tr._rollout((BATCHES + 1) * e)
+    return wall, cpu, (time.perf_counter() - start) / wall
+
+
+def _eval_rate(episodes: int = 100) -> float:
+    """Greedy episodes per second of one run (the final protocol's batches)."""
+    tr = _trainer()
+    policy = MappoGreedyPolicy(tr.actor, tr.n_act, tr.cfg.matmul_precision)
+    start = time.perf_counter()
+    run_episodes(policy, [EnvConfig()], [0], FINAL_STREAM, episodes)
+    return episodes / (time.perf_counter() - start)
+
+
+def run() -> dict:
+    load = os.getloadavg()[0]
+    with single_thread():
+        ours = _batch_time()
+        mappo = _batch_time(ppo_epoch=15, matmul_precision="float32")
+        eval_rate = _eval_rate()
+    cfg = MappoConfig()
+    per_batch = SEEDS * cfg.rollout_threads
+    batches = EPISODES // cfg.rollout_threads
+    # Paper protocol: 51 greedy episodes per run; final protocol: 500 per run, plus a replay.
+    eval_s = SEEDS * (cfg.checkpoints + cfg.final_episodes + 1) / eval_rate
+
+    def projected_min(batch_s: float) -> float:
+        return (batches * batch_s + eval_s) / 60
+
+    rows = [
+        [f"train episodes/s, K={SEEDS} seeds (ppo_epoch 5, bf16)", per_batch / ours[0], "1/s"],
+        ["same, per CPU second", per_batch / ours[1], "1/s"],
+        ["rollout share of a batch", ours[2], "x"],
+        ["train episodes/s, MAPPO defaults (ppo_epoch 15, fp32)", per_batch / mappo[0], "1/s"],
+        ["same, per CPU second", per_batch / mappo[1], "1/s"],
+        ["greedy eval episodes/s", eval_rate, "1/s"],
+        [f"projected {SEEDS} x {EPISODES} episodes + protocols", projected_min(ours[0]), "min"],
+        ["same, from CPU time (an idle core)", projected_min(ours[1]), "min"],
+        ["same with MAPPO defaults", projected_min(mappo[0]), "min"],
+        ["MAPPO defaults, from CPU time", projected_min(mappo[1]), "min"],
+    ]
+    return {
+        "config": {"n_agents": 3, "n_targets": 15, "start": "distributed", "max_steps": 400},
+        "mappo_config": cfg.to_dict(),
+        "threads": 1,
+        "load_average_1min_at_start": load,
+        "batch_s": {"ours": ours[0], "mappo_defaults": mappo[0]},
+        "batch_cpu_s": {"ours": ours[1], "mappo_defaults": mappo[1]},
+        "rollout_share": {"ours": ours[2], "mappo_defaults": mappo[2]},
+        "eval_episodes_per_s": eval_rate,
+        "projection": {
+            "runs": SEEDS,
+            "episodes_per_run": EPISODES,
+            "wall_min": projected_min(ours[0]),
+            "wall_min_from_cpu_time": projected_min(ours[1]),
+            "wall_min_mappo_defaults": projected_min(mappo[0]),
+            "assumes": "every episode runs T_max = 400 steps (trained policies may end sooner), "
+            f"the {SEEDS} seeds train as one population in one worker process on one core",
+            "goal_min": 60,
+        },
+        "rows": rows,
+        "timed_batches": BATCHES,
+    }
