@@ -104,6 +104,8 @@ def plot_curves(
 
 def _seeds(cells: Sequence[CellResult]) -> str:
     counts = sorted({len(cr.runs) for cr in cells})
+    if not counts:  # only references drawn: a section whose learners are all in training
+        return "the seeds"
     if len(counts) == 1:
         return f"the {counts[0]} seeds"
     return f"the seeds ({counts[0]}–{counts[-1]} per cell)"  # a section still in training

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mtsearch.experiments import conciseness, references
+from mtsearch.experiments import ceiling, conciseness, references
 from mtsearch.experiments.bands import (
     CANNOT_JUDGE,
     NOT_REPRODUCED,
@@ -31,6 +31,7 @@ from mtsearch.experiments.tables import (
     verdict_counts,
 )
 from mtsearch.paper import Paper, load_paper
+from mtsearch.runs import RunStore
 
 TITLES = {
     "5.2.1": "§5.2.1 ω₂ (Tables 2–3, Figs 8–9)",
@@ -302,6 +303,12 @@ def build_report(
                 "lower is more concise)",
                 "",
                 conciseness.concise_markdown(data["cells"]),
+                "",
+                "**Distance to the task's ceiling** (ours, not the paper's: every Table 5 "
+                f"algorithm against {ceiling.CEILING}, the sweep whose lanes cover the whole "
+                "area; Δ = algorithm − sweep, final protocol)",
+                "",
+                ceiling.ceiling_markdown(data["cells"], RunStore(Path(results_dir) / "runs")),
                 "",
             ]
         figs = data.get("figures", {})
