@@ -373,21 +373,26 @@ def bandit_markdown(data: Mapping[str, Any] | None) -> str:
 
 
 def readings_summary(data: Mapping[str, Any] | None) -> str:
-    """One line for the report's summary: did any reading reach Table 3's headline row?"""
+    """One line for the report's summary and the README: did any of the readings the paper
+    leaves open bring the improved REINFORCE to Table 3's headline row?"""
+    what = (
+        "Improved REINFORCE under the readings the paper leaves open (a pre-registered study; "
+        "REPORT: 'Why the improved REINFORCE misses Table 3')"
+    )
     if data is None:
-        return "Readings study: not run under this profile; cannot be judged."
+        return f"{what}: not run under this profile; cannot be judged."
     if not data["full"]:
-        return "Readings study: the full-budget stage is not stored yet; cannot be judged."
+        return f"{what}: the full-budget stage is not stored yet; cannot be judged."
     reached = data.get("reached", [])
     if reached:
         return (
-            "Readings study: Table 3's ω₂ = 0.95 row is reached under "
-            + ", ".join(reached)
-            + " (selected after seeing the paper's numbers)."
+            f"{what}: Table 3's ω₂ = 0.95 row is reached under {', '.join(reached)}, a reading "
+            "selected after seeing the paper's numbers."
         )
+    tried = len(STUDY.ranked)
     return (
-        "Readings study: no reading of SPEC §2.1, alone or as the framework bundle, reaches "
-        "Table 3's ω₂ = 0.95 row at the full budget."
+        f"{what}: none of the {tried} readings screened (each alone, and the public "
+        f"framework's bundle) reaches Table 3's ω₂ = 0.95 row at the full budget."
     )
 
 

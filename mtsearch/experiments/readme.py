@@ -17,6 +17,7 @@ from mtsearch.experiments.bands import (
     make_lookup,
     value_check_id,
 )
+from mtsearch.experiments.readings_study import load_readings, readings_summary
 from mtsearch.experiments.report import load_sections
 from mtsearch.experiments.tables import MARK, fmt_stat
 from mtsearch.paper import BANDED, Paper, load_paper
@@ -88,7 +89,8 @@ def results_table(results_dir: str | Path, report_link: str, paper: Paper | None
         "Ours: paper protocol (51 greedy checkpoint episodes per run, pooled over seeds). "
         "A dash: the paper's table has no such column, or we have no runs."
     )
-    return "\n".join(lines) + f"\n\n{note} {link}"
+    verdict = readings_summary(load_readings(Path(results_dir), PROFILE))
+    return "\n".join(lines) + f"\n\n{note} {link}\n\n{verdict}"
 
 
 def replace_block(text: str, block: str) -> str:

@@ -109,7 +109,7 @@ def test_study_trains_both_stages_once_and_writes_its_data(tmp_path):
     md = rs.readings_markdown(saved)
     assert "**Screen** (10 episodes × 2 seeds" in md and "**s6-reflect**" in md
     assert "Is the paper's row inside SPEC §6's band" in md
-    assert "Readings study" in rs.readings_summary(saved)
+    assert "readings the paper leaves open" in rs.readings_summary(saved)
     assert rs.load_readings(tmp_path, "paper") is None
 
 
