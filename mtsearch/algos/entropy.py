@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from mtsearch.algos.policy import PolicyStack
-from mtsearch.algos.reinforce import StackGreedyPolicy
+from mtsearch.algos.reinforce import StackGreedyPolicy, single_thread
 from mtsearch.protocol import FINAL_STREAM, run_episodes
 from mtsearch.runs import RunResult
 from mtsearch.validation import check_int
@@ -46,5 +46,8 @@ def final_policy_entropy(result: RunResult, n_episodes: int = 20) -> float:
     stack = PolicyStack.from_weights([result.weights])
     sample = np.array([result.spec.algo_config.get("eval_action", "argmax") == "sample"])
     probe = _EntropyProbe(StackGreedyPolicy(stack, sample))
-    run_episodes(probe, [result.spec.env], [result.spec.seed], FINAL_STREAM, n_episodes)
+    # One intra-op thread: on a busy machine torch's thread pool makes these tiny matrices
+    # about 80 times slower.
+    with single_thread():
+        run_episodes(probe, [result.spec.env], [result.spec.seed], FINAL_STREAM, n_episodes)
     return probe.total / probe.steps
