@@ -498,8 +498,9 @@ taken, whatever it was, so the learner pushes every action down in turn and p dr
 uniform. Its greedy play is then decided by ties among near-equal preferences. Three pieces of
 evidence, each measured by the code:
 
-- **The diagnostics** of every new run (the screen's default row below, and the figures of the
-  readings notebook): the share of steps with G_t > 0 stays near zero and the policy entropy
+- **The diagnostics** of every new run (the figures below; SPEC's reading is the row
+  `default-fresh-seeds`, since the default's own screening runs were stored before the
+  diagnostics existed): the share of steps with G_t > 0 stays near zero and the policy entropy
   climbs to ln 3.
 - **The stored paper-scale runs**: the final-policy entropy of every stored REINFORCE run of
   §5.2–5.4, computed from its weights (table below).
@@ -507,16 +508,28 @@ evidence, each measured by the code:
   the argmax reading ends uniform; with all-positive rewards it locks onto whichever arm it
   happened to favour; sampling the action (S1) learns the best arm from the same negative
   rewards. Centring the returns with the argmax kept (S5) stalls once the preference's argmax
-  no longer varies, since an argmax stops exploring."""
+  no longer varies, since an argmax stops exploring.
+
+An environment reading can raise the success rate with no learning at all: compare each
+reading's row with the random walk's under the same boundary rule, and read its final
+policies' entropy (ln 3 = 1.10 is uniform; a greedy play of a uniform policy is decided by
+ties among near-equal preferences)."""
 
 
-def report_markdown(data: Mapping[str, Any] | None) -> str:
-    """The report's section on why improved REINFORCE misses Table 3, and the verdict."""
+def report_markdown(data: Mapping[str, Any] | None, results_dir: Path | None = None) -> str:
+    """The report's section on why improved REINFORCE misses Table 3, and the verdict; with
+    `results_dir`, the diagnostics figures the readings notebook saved there."""
+    figures = []
+    for stage in ("screen", "full"):
+        rel = f"{READINGS_SECTION}/figures/diagnostics_{stage}.png"
+        if results_dir is not None and (Path(results_dir) / rel).exists():
+            figures += [f"*Learner diagnostics, {stage} stage*", f"![diagnostics, {stage}]({rel})"]
     parts = [
         WHY,
         "**Verdict on the headline claim.** " + readings_summary(data),
         "### The pre-registered readings study",
         readings_markdown(data),
+        *figures,
         "### Final-policy entropy of the stored REINFORCE runs",
         entropy_markdown(data),
         "### The bandit",

@@ -328,7 +328,7 @@ def build_report(
                     ]
             lines.append("")
     lines += ["## Why the improved REINFORCE misses Table 3 under SPEC's reading", ""]
-    lines.append(readings_report(study))
+    lines.append(readings_report(study, Path(results_dir)))
     lines += ["## Sensitivity to the readings of SPEC §1–3 (Table 3)", ""]
     lines.append(sensitivity_markdown(sens))
     lines += ["## Recorded deviations", ""]
