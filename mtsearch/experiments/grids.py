@@ -29,7 +29,7 @@ RUNNABLE = (*MODEL_SECTIONS, *SECTIONS, SENSITIVITY, READINGS_SECTION)
 PROFILES = ("paper", "quick")
 REINFORCE = "reinforce-ap"
 OMEGA2_VALUES = (0.80, 0.85, 0.90, 0.95, 1.00)
-BASELINES = ("qmix", "iql", "vdn", "qtran", "maven")
+BASELINES = ("qmix", "iql", "vdn", "qtran", "maven", "mappo")
 HEURISTICS = ("random", "sweep", "sweep-cover")
 NOTEBOOKS = {
     "5.2.1": "05_2_1_omega2.ipynb",

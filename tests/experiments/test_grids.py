@@ -37,13 +37,14 @@ def test_section_5_3_trains_nothing_new():
     assert {s.key for s in profile_specs(PAPER, ["5.3"])} <= a
 
 
-def test_5_4_grid_six_algorithms_and_three_references():
+def test_5_4_grid_seven_algorithms_and_three_references():
     pytest.importorskip("mtsearch.algos.heuristics")
     cells = section_cells("5.4", PAPER)
     algos = [c.where["algo"] for c in cells]
-    learners = ["reinforce-ap", "qmix", "iql", "vdn", "qtran", "maven"]
+    # The paper's six, then MAPPO (ours, not in the paper).
+    learners = ["reinforce-ap", "qmix", "iql", "vdn", "qtran", "maven", "mappo"]
     assert algos == [*learners, "random", "sweep", "sweep-cover"]
-    assert [c.reference for c in cells] == [False] * 6 + [True] * 3
+    assert [c.reference for c in cells] == [False] * 7 + [True] * 3
     assert all(len(c.specs) == 5 for c in cells)
     assert all(c.where["start"] == "distributed" for c in cells)
     # REINFORCE of Table 5 is the Table 3 omega2 = 0.95 run

@@ -15,6 +15,7 @@ VALUES = {
     "vdn": {"succ": [20, 22, 24], "rate_tgt": [70, 71, 72], "avg_time_steps": [90, 92]},
     "qtran": {"succ": [20, 22, 24], "rate_tgt": [70, 71, 72], "avg_time_steps": [90, 92]},
     "maven": {"succ": [10, 12, 14], "rate_tgt": [60, 61, 62], "avg_time_steps": [90, 92]},
+    "mappo": {"succ": [20, 22, 24], "rate_tgt": [70, 71, 72], "avg_time_steps": [90, 92]},
     "sweep": {"succ": [20, 22, 24], "rate_tgt": [85, 86, 87], "avg_time_steps": [200, 202]},
     "random": {"succ": [0, 1, 2], "rate_tgt": [10, 11, 12], "avg_time_steps": [400, 400]},
 }
@@ -50,12 +51,12 @@ def test_comparison_table_every_reference_against_every_learner():
     partial = _cells({k: v for k, v in VALUES.items() if k != "random"})
     md = references.comparison_markdown(partial)
     assert md.startswith("No runs yet for random.") and "| random |" not in md
-    assert sum(ln.startswith("| sweep |") for ln in md.splitlines()) == 6
+    assert sum(ln.startswith("| sweep |") for ln in md.splitlines()) == 7
     refs_only = _cells({k: v for k, v in VALUES.items() if k in ("random", "sweep")})
     assert "cannot be judged: no runs for reinforce-ap" in references.comparison_markdown(refs_only)
     md = references.comparison_markdown(_cells(VALUES))
     rows = [ln for ln in md.splitlines()[2:]]
-    assert len(rows) == 2 * 6
+    assert len(rows) == 2 * 7  # 2 references x 7 learners
     # sweep - REINFORCE: succ 22 - 62 = -40, rate 86 - 91 = -5, steps 201 - 51 = +150
     line = next(r for r in rows if r.startswith("| sweep | reinforce-ap |"))
     succ, rate, steps = line.removesuffix(" |").split(" | ")[2:5]

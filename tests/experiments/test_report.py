@@ -239,7 +239,8 @@ def test_partly_trained_section_is_marked_in_the_summary(tmp_path):
     assert len(res.cells) == 2 and len(res.not_run) == len(cells) - 2
     assert list(res.training) == [qmix.id]
     text = build_report(tmp_path, "quick")
-    summary = f"| 5.4 | 0 | 0 | {len(res.checks)} | partly run: 7 of 9 cells not trained yet"
+    untrained = f"{len(cells) - 2} of {len(cells)} cells not trained yet"
+    summary = f"| 5.4 | 0 | 0 | {len(res.checks)} | partly run: {untrained}"
     assert f"{summary} (1 of them in training) |" in text
     assert "**Not trained yet**" in text and "`make reproduce SECTION=5.4` trains them" in text
     left_h = wall_s / done * (episodes - done) / 3600

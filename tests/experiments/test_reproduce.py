@@ -107,11 +107,11 @@ def test_reproduce_some_algorithms_leaves_the_other_cells_not_run(tmp_path):
     assert [p.name.split("-")[0] for p in (tmp_path / "runs").glob("*.json")] == ["random"]
     metrics = json.loads((tmp_path / "5.4" / "metrics.json").read_text())
     assert [c["where"]["algo"] for c in metrics["cells"]] == ["random"]
-    assert len(metrics["not_run"]) == 7 and not any("random" in c for c in metrics["not_run"])
+    assert len(metrics["not_run"]) == 9 and not any("random" in c for c in metrics["not_run"])
     verdicts = {c["id"]: c["verdict"] for c in metrics["checks"]}
     assert verdicts["5.4-qmix-second-rate"] == "cannot be judged"
     t = json.loads((tmp_path / "timings.json").read_text())["5.4"]
-    assert (t["runs"], t["runs_stored"], t["runs_trained"]) == (8, 1, 1)
+    assert (t["runs"], t["runs_stored"], t["runs_trained"]) == (10, 1, 1)
     assert "**Not trained yet**" in (tmp_path / "REPORT.md").read_text()
 
 
