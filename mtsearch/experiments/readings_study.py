@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,6 @@ from mtsearch.experiments.executor import Trainer, train_population
 from mtsearch.experiments.grids import (
     READINGS_SECTION,
     SECTIONS,
-    get_profile,
     section_cells,
 )
 from mtsearch.experiments.sensitivity import (
@@ -32,6 +30,7 @@ from mtsearch.experiments.sensitivity import (
     SCREEN_METRICS,
     Reading,
     Study,
+    StudyResult,
     _band_checks,
     _budget,
     _per_seed,
@@ -39,9 +38,9 @@ from mtsearch.experiments.sensitivity import (
     _stat,
     full_cells,
     reading,
+    run_study,
     screening_cells,
     select_from_store,
-    train_sensitivity,
 )
 from mtsearch.paper import load_paper
 from mtsearch.runs import RunStore
@@ -173,6 +172,7 @@ STUDY = Study(
     READINGS,
     select_nearest,
     full_references=("random-clip", "random-once", "random-reflect"),
+    markdown=lambda data: readings_markdown(data),
 )
 
 
@@ -244,18 +244,6 @@ def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, 
     }
 
 
-@dataclasses.dataclass
-class ReadingsResult:
-    profile: str
-    results_dir: Path
-    data: dict[str, Any]
-    train_s: float = 0.0
-
-    @property
-    def out_dir(self) -> Path:
-        return self.results_dir / READINGS_SECTION
-
-
 def run_readings(
     profile: str = "quick",
     results_dir: str | Path | None = None,
@@ -265,21 +253,20 @@ def run_readings(
     device: str = "cpu",
     progress: Callable[[int], None] | None = None,
     trainer: Trainer = train_population,
-) -> ReadingsResult:
+) -> StudyResult:
     """Train what the store lacks for both stages, then write readings/metrics.json."""
-    from mtsearch.experiments.section import default_results_dir, write_json
-
-    prof = get_profile(profile)
-    results_dir = Path(results_dir) if results_dir is not None else default_results_dir(profile)
-    store = RunStore(results_dir / "runs")
-    start = time.perf_counter()
-    train_sensitivity(
-        prof, store, workers, scheduler, device, progress, seeds, trainer=trainer, study=STUDY
+    return run_study(
+        STUDY,
+        build_data,
+        profile,
+        results_dir,
+        seeds,
+        workers,
+        scheduler,
+        device,
+        progress,
+        trainer,
     )
-    data = build_data(prof, store, seeds)
-    res = ReadingsResult(profile, results_dir, data, time.perf_counter() - start)
-    write_json(res.out_dir / "metrics.json", data)
-    return res
 
 
 def load_readings(results_dir: str | Path, profile: str) -> dict[str, Any] | None:

@@ -119,6 +119,8 @@ class Study:
     # The stage (b) readings from stage (a)'s cell records (as `_records` builds them).
     select: Callable[[Sequence[Mapping[str, Any]]], tuple[str, ...]]
     full_references: tuple[str, ...] = ()  # references also run at stage (b), never selected
+    # The study's report section from its metrics.json data.
+    markdown: Callable[[Mapping[str, Any] | None], str] = lambda data: ""
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -134,7 +136,9 @@ def _select_largest_shifts(records: Sequence[Mapping[str, Any]]) -> tuple[str, .
     return select_top(shifts(records, "screen"))
 
 
-STUDY = Study(SECTION, READINGS, _select_largest_shifts)
+STUDY = Study(
+    SECTION, READINGS, _select_largest_shifts, markdown=lambda data: sensitivity_markdown(data)
+)
 
 
 def reading(name: str, study: Study = STUDY) -> Reading:
@@ -324,7 +328,10 @@ def train_sensitivity(
 
 
 @dataclass
-class SensitivityResult:
+class StudyResult:
+    """What a study's run wrote: its metrics.json data, under <results_dir>/<section>/."""
+
+    study: Study
     profile: str
     results_dir: Path
     data: dict[str, Any]
@@ -332,10 +339,38 @@ class SensitivityResult:
 
     @property
     def out_dir(self) -> Path:
-        return self.results_dir / SECTION
+        return self.results_dir / self.study.section
 
     def markdown(self) -> str:
-        return sensitivity_markdown(self.data)
+        return self.study.markdown(self.data)
+
+
+def run_study(
+    study: Study,
+    build: Callable[[Profile, RunStore, int | None], dict[str, Any]],
+    profile: str,
+    results_dir: str | Path | None,
+    seeds: int | None,
+    workers: int,
+    scheduler: str | None,
+    device: str,
+    progress: Callable[[int], None] | None,
+    trainer: Trainer,
+) -> StudyResult:
+    """Train what the store lacks for both stages, then write <section>/metrics.json."""
+    from mtsearch.experiments.section import default_results_dir, write_json
+
+    prof = get_profile(profile)
+    results_dir = Path(results_dir) if results_dir is not None else default_results_dir(profile)
+    store = RunStore(results_dir / "runs")
+    start = time.perf_counter()
+    train_sensitivity(
+        prof, store, workers, scheduler, device, progress, seeds, trainer=trainer, study=study
+    )
+    train_s = time.perf_counter() - start
+    res = StudyResult(study, profile, results_dir, build(prof, store, seeds), train_s)
+    write_json(res.out_dir / "metrics.json", res.data)
+    return res
 
 
 def _shift_record(s: Shift) -> dict[str, Any]:
@@ -400,20 +435,20 @@ def run_sensitivity(
     device: str = "cpu",
     progress: Callable[[int], None] | None = None,
     trainer: Trainer = train_population,
-) -> SensitivityResult:
+) -> StudyResult:
     """Train what the store lacks for both stages, then write sensitivity/metrics.json."""
-    from mtsearch.experiments.section import default_results_dir, write_json
-
-    prof = get_profile(profile)
-    results_dir = Path(results_dir) if results_dir is not None else default_results_dir(profile)
-    store = RunStore(results_dir / "runs")
-    start = time.perf_counter()
-    train_sensitivity(prof, store, workers, scheduler, device, progress, seeds, trainer=trainer)
-    train_s = time.perf_counter() - start
-    data = build_data(prof, store, seeds)
-    res = SensitivityResult(profile, results_dir, data, train_s)
-    write_json(res.out_dir / "metrics.json", data)
-    return res
+    return run_study(
+        STUDY,
+        build_data,
+        profile,
+        results_dir,
+        seeds,
+        workers,
+        scheduler,
+        device,
+        progress,
+        trainer,
+    )
 
 
 def sensitivity_summary(data: Mapping[str, Any] | None) -> str:
