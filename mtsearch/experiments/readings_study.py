@@ -9,9 +9,10 @@ Outputs: <results_dir>/readings/metrics.json.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,6 @@ import numpy as np
 
 from mtsearch.algos.bandit import bandit_table
 from mtsearch.algos.entropy import UNIFORM_3, final_policy_entropy
-from mtsearch.experiments.executor import Trainer, train_population
 from mtsearch.experiments.grids import (
     READINGS_SECTION,
     SECTIONS,
@@ -30,7 +30,6 @@ from mtsearch.experiments.sensitivity import (
     SCREEN_METRICS,
     Reading,
     Study,
-    StudyResult,
     _band_checks,
     _budget,
     _per_seed,
@@ -172,6 +171,7 @@ STUDY = Study(
     READINGS,
     select_nearest,
     full_references=("random-clip", "random-once", "random-reflect"),
+    build=lambda profile, store, seeds: build_data(profile, store, seeds),
     markdown=lambda data: readings_markdown(data),
 )
 
@@ -244,29 +244,8 @@ def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, 
     }
 
 
-def run_readings(
-    profile: str = "quick",
-    results_dir: str | Path | None = None,
-    seeds: int | None = None,
-    workers: int = 1,
-    scheduler: str | None = None,
-    device: str = "cpu",
-    progress: Callable[[int], None] | None = None,
-    trainer: Trainer = train_population,
-) -> StudyResult:
-    """Train what the store lacks for both stages, then write readings/metrics.json."""
-    return run_study(
-        STUDY,
-        build_data,
-        profile,
-        results_dir,
-        seeds,
-        workers,
-        scheduler,
-        device,
-        progress,
-        trainer,
-    )
+# Train what the store lacks for both stages, then write readings/metrics.json.
+run_readings = functools.partial(run_study, STUDY)
 
 
 def load_readings(results_dir: str | Path, profile: str) -> dict[str, Any] | None:

@@ -13,6 +13,7 @@ after every restart. Outputs: <results_dir>/sensitivity/metrics.json.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import time
@@ -119,7 +120,8 @@ class Study:
     # The stage (b) readings from stage (a)'s cell records (as `_records` builds them).
     select: Callable[[Sequence[Mapping[str, Any]]], tuple[str, ...]]
     full_references: tuple[str, ...] = ()  # references also run at stage (b), never selected
-    # The study's report section from its metrics.json data.
+    # Its metrics.json data from the run store (profile, store, seeds), and its report section.
+    build: Callable[[Profile, RunStore, int | None], dict[str, Any]] = lambda *_: {}
     markdown: Callable[[Mapping[str, Any] | None], str] = lambda data: ""
 
     @property
@@ -137,7 +139,11 @@ def _select_largest_shifts(records: Sequence[Mapping[str, Any]]) -> tuple[str, .
 
 
 STUDY = Study(
-    SECTION, READINGS, _select_largest_shifts, markdown=lambda data: sensitivity_markdown(data)
+    SECTION,
+    READINGS,
+    _select_largest_shifts,
+    build=lambda profile, store, seeds: build_data(profile, store, seeds),
+    markdown=lambda data: sensitivity_markdown(data),
 )
 
 
@@ -347,15 +353,14 @@ class StudyResult:
 
 def run_study(
     study: Study,
-    build: Callable[[Profile, RunStore, int | None], dict[str, Any]],
-    profile: str,
-    results_dir: str | Path | None,
-    seeds: int | None,
-    workers: int,
-    scheduler: str | None,
-    device: str,
-    progress: Callable[[int], None] | None,
-    trainer: Trainer,
+    profile: str = "quick",
+    results_dir: str | Path | None = None,
+    seeds: int | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    device: str = "cpu",
+    progress: Callable[[int], None] | None = None,
+    trainer: Trainer = train_population,
 ) -> StudyResult:
     """Train what the store lacks for both stages, then write <section>/metrics.json."""
     from mtsearch.experiments.section import default_results_dir, write_json
@@ -368,7 +373,7 @@ def run_study(
         prof, store, workers, scheduler, device, progress, seeds, trainer=trainer, study=study
     )
     train_s = time.perf_counter() - start
-    res = StudyResult(study, profile, results_dir, build(prof, store, seeds), train_s)
+    res = StudyResult(study, profile, results_dir, study.build(prof, store, seeds), train_s)
     write_json(res.out_dir / "metrics.json", res.data)
     return res
 
@@ -426,29 +431,8 @@ def build_data(profile: Profile, store: RunStore, seeds: int | None = None) -> d
     }
 
 
-def run_sensitivity(
-    profile: str = "quick",
-    results_dir: str | Path | None = None,
-    seeds: int | None = None,
-    workers: int = 1,
-    scheduler: str | None = None,
-    device: str = "cpu",
-    progress: Callable[[int], None] | None = None,
-    trainer: Trainer = train_population,
-) -> StudyResult:
-    """Train what the store lacks for both stages, then write sensitivity/metrics.json."""
-    return run_study(
-        STUDY,
-        build_data,
-        profile,
-        results_dir,
-        seeds,
-        workers,
-        scheduler,
-        device,
-        progress,
-        trainer,
-    )
+# Train what the store lacks for both stages, then write sensitivity/metrics.json.
+run_sensitivity = functools.partial(run_study, STUDY)
 
 
 def sensitivity_summary(data: Mapping[str, Any] | None) -> str:
