@@ -217,8 +217,10 @@ def _check_reproduce_args(parser: argparse.ArgumentParser, args: argparse.Namesp
             parser.error(f"argument --device: {err}")
     if hasattr(args, "results_dir"):
         results = _results_dir(args)
-        for folder in (results, results / "runs"):
-            _check_writable(parser, "--results-dir", folder)
+        _check_writable(parser, "--results-dir", results)
+        # The run store is checked where it exists; a notebook-only section never makes it.
+        if (results / "runs").exists():
+            _check_writable(parser, "--results-dir", results / "runs")
 
 
 def _algo_in(argv: list[str]) -> str | None:
