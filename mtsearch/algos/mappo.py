@@ -35,6 +35,8 @@ from mtsearch import rng
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
+    checkpoint_arrays,
+    checkpoint_columns,
     load_partial,
     partial_path,
     save_partial,
@@ -52,7 +54,7 @@ from mtsearch.protocol import (
     episode_summary,
     run_episodes,
 )
-from mtsearch.runs import build_result, typed_episodes
+from mtsearch.runs import build_result
 from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
@@ -758,11 +760,8 @@ class MappoTrainer:
             state["env.rng"] = self.env.get_rng_state().reshape(self.k, -1, 4)
         for key, v in self.curves.items():
             state[f"curve.{key}"] = v
-        for key, cols in self.ckpt.items():
-            arr = typed_episodes({key: np.zeros((self.k, len(self.ckpt_at)))})[key]
-            for c, col in enumerate(cols[:ckpt]):
-                arr[:, c] = col
-            state[f"checkpoint.{key}"] = arr
+        done = {key: cols[:ckpt] for key, cols in self.ckpt.items()}
+        state.update(checkpoint_arrays(done, self.k, len(self.ckpt_at)))
         return state
 
     def _save(self, next_episode: int, ckpt: int, wall_s: float) -> None:
@@ -815,8 +814,7 @@ class MappoTrainer:
             self.env.set_rng_state(state["env.rng"].reshape(-1, 4))
         for key in self.curves:
             self.curves[key][...] = state[f"curve.{key}"]
-        for key in self.ckpt:
-            self.ckpt[key] = [state[f"checkpoint.{key}"][:, c].copy() for c in range(ckpt)]
+        self.ckpt = checkpoint_columns(state, list(self.ckpt), ckpt)
         return first, ckpt, wall
 
 

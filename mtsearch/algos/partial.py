@@ -21,11 +21,32 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mtsearch.runs import _atomic_write
+from mtsearch.runs import _atomic_write, typed_episodes
 
 PARTIAL_DIR = "partial"  # under a run store's root
 CHECKPOINT_EVERY = 250  # training episodes between writes (≈ 1.5 min for 25 paper-scale runs)
 _META = "__meta__"
+
+
+def checkpoint_arrays(
+    ckpt: dict[str, list[np.ndarray]], k: int, n_checkpoints: int
+) -> dict[str, np.ndarray]:
+    """The paper-protocol episodes played so far (key -> one [K] column per checkpoint done)
+    as partial-file arrays "checkpoint.<key>" [K, n_checkpoints], later columns zero."""
+    out = {}
+    for key, cols in ckpt.items():
+        arr = typed_episodes({key: np.zeros((k, n_checkpoints))})[key]
+        for c, col in enumerate(cols):
+            arr[:, c] = col
+        out[f"checkpoint.{key}"] = arr
+    return out
+
+
+def checkpoint_columns(
+    arrays: dict[str, np.ndarray], keys: Sequence[str], done: int
+) -> dict[str, list[np.ndarray]]:
+    """The inverse of `checkpoint_arrays` for the first `done` checkpoints."""
+    return {key: [arrays[f"checkpoint.{key}"][:, c].copy() for c in range(done)] for key in keys}
 
 
 class TrainingDiverged(ValueError):

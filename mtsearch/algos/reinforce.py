@@ -33,6 +33,8 @@ from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
     TrainingDiverged,
+    checkpoint_arrays,
+    checkpoint_columns,
     load_partial,
     partial_path,
     save_partial,
@@ -56,7 +58,7 @@ from mtsearch.protocol import (
     run_episodes,
 )
 from mtsearch.readings import without_defaults
-from mtsearch.runs import build_result, typed_episodes
+from mtsearch.runs import build_result
 from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
@@ -588,11 +590,8 @@ class PopulationTrainer:
             state[f"selector.{name}"] = arr
         for key, v in self.curves.items():
             state[f"curve.{key}"] = v
-        for key, cols in self.ckpt.items():
-            arr = typed_episodes({key: np.zeros((self.k, len(self.ckpt_at)))})[key]
-            for c, col in enumerate(cols[:ckpt]):
-                arr[:, c] = col
-            state[f"checkpoint.{key}"] = arr
+        done = {key: cols[:ckpt] for key, cols in self.ckpt.items()}
+        state.update(checkpoint_arrays(done, self.k, len(self.ckpt_at)))
         return state
 
     def _save(self, next_episode: int, ckpt: int, wall_s: float) -> None:
@@ -634,8 +633,7 @@ class PopulationTrainer:
         )
         for key in self.curves:
             self.curves[key][...] = state[f"curve.{key}"]
-        for key in self.ckpt:
-            self.ckpt[key] = [state[f"checkpoint.{key}"][:, c].copy() for c in range(ckpt)]
+        self.ckpt = checkpoint_columns(state, list(self.ckpt), ckpt)
         return first, ckpt, wall
 
     def _checkpoint(self, c: int) -> None:

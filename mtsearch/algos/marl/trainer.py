@@ -27,6 +27,8 @@ from mtsearch.algos.partial import (
     PartialStateError,
     buffer_dir,
     buffered_partial_path,
+    checkpoint_arrays,
+    checkpoint_columns,
     load_partial,
     save_partial,
 )
@@ -300,11 +302,8 @@ class QTrainer:
             arrays[f"curve.{key}"] = v
         arrays["curve.loss"] = self.loss
         arrays["t_env"] = self.t_env
-        for key, cols in self.ckpt.items():
-            arr = typed_episodes({key: np.zeros((self.k, len(self.ckpt_at)))})[key]
-            for c, col in enumerate(cols[:ckpt]):
-                arr[:, c] = col
-            arrays[f"checkpoint.{key}"] = arr
+        done = {key: cols[:ckpt] for key, cols in self.ckpt.items()}
+        arrays.update(checkpoint_arrays(done, self.k, len(self.ckpt_at)))
         buffer_meta, buffer_arrays = self.buffer.get_state()
         arrays.update({f"buffer.{n}": v for n, v in buffer_arrays.items()})
         rngs = {
@@ -384,9 +383,7 @@ class QTrainer:
             self.curves[key][...] = arrays[f"curve.{key}"]
         self.loss[...] = arrays["curve.loss"]
         self.t_env[...] = arrays["t_env"]
-        for key in self.ckpt:
-            cols = arrays[f"checkpoint.{key}"]
-            self.ckpt[key] = [cols[:, c].copy() for c in range(meta["checkpoints_done"])]
+        self.ckpt = checkpoint_columns(arrays, list(self.ckpt), meta["checkpoints_done"])
         for r, m in enumerate(self.members):
             for name in _RNGS:
                 self.rngs[name][r].bit_generator.state = meta["rngs"][m][name]
