@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -36,6 +35,7 @@ from mtsearch.experiments.sensitivity import (
     _records,
     _stat,
     full_cells,
+    load_study,
     reading,
     run_study,
     screening_cells,
@@ -248,12 +248,7 @@ def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, 
 run_readings = functools.partial(run_study, STUDY)
 
 
-def load_readings(results_dir: str | Path, profile: str) -> dict[str, Any] | None:
-    path = Path(results_dir) / READINGS_SECTION / "metrics.json"
-    if not path.exists():
-        return None
-    data = json.loads(path.read_text())
-    return data if data.get("profile") == profile else None
+load_readings = functools.partial(load_study, STUDY)
 
 
 # --- markdown ------------------------------------------------------------------------------

@@ -447,12 +447,16 @@ def sensitivity_summary(data: Mapping[str, Any] | None) -> str:
     )
 
 
-def load_sensitivity(results_dir: str | Path, profile: str) -> dict[str, Any] | None:
-    path = Path(results_dir) / SECTION / "metrics.json"
+def load_study(study: Study, results_dir: str | Path, profile: str) -> dict[str, Any] | None:
+    """A study's metrics.json under `results_dir`, None if absent or of another profile."""
+    path = Path(results_dir) / study.section / "metrics.json"
     if not path.exists():
         return None
     data = json.loads(path.read_text())
     return data if data.get("profile") == profile else None
+
+
+load_sensitivity = functools.partial(load_study, STUDY)
 
 
 # --- markdown ------------------------------------------------------------------------------
