@@ -1,10 +1,27 @@
-"""Shared check of the resume tests: a killed-and-resumed run equals the straight one."""
+"""Shared parts of the resume tests: a stand-in for a kill, and the check that a
+killed-and-resumed run equals the straight one."""
 
 from __future__ import annotations
 
 import numpy as np
 
 GROUPS = ("curves", "checkpoints", "final_episodes", "trajectory", "weights")
+
+
+class Kill(KeyboardInterrupt):
+    """Stands for the process being killed."""
+
+
+def kill_after(calls: int):
+    """A progress callback that kills the trainer at its `calls`-th report."""
+    seen = []
+
+    def progress(n):
+        seen.append(n)
+        if len(seen) == calls:
+            raise Kill
+
+    return progress
 
 
 def assert_same_run(a, b) -> None:

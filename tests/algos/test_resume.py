@@ -12,7 +12,7 @@ from mtsearch.config import EnvConfig
 from mtsearch.env import BatchedSearchEnv
 from mtsearch.experiments.executor import partial_dir, run_specs
 from mtsearch.runs import RunSpec, RunStore
-from tests.resume_checks import assert_same_run
+from tests.resume_checks import Kill, assert_same_run, kill_after
 
 # Random targets (mode "mix") and preference selection: both RNG streams matter.
 ENV = EnvConfig(n_agents=2, n_targets=2, max_steps=40)
@@ -22,21 +22,6 @@ SPECS = [
     RunSpec("reinforce-ap", ENV.replace(start="centralized"), {**BUDGET, "omega2": 0.8}, 4),
 ]
 EVERY = 7
-
-
-class Kill(KeyboardInterrupt):
-    """Stands for the process being killed."""
-
-
-def _kill_after(episodes):
-    calls = []
-
-    def progress(n):
-        calls.append(n)
-        if len(calls) == episodes:
-            raise Kill
-
-    return progress
 
 
 def _train(specs, folder, progress=None):
@@ -55,7 +40,7 @@ def straight():
 def test_killed_population_resumes_bit_for_bit(tmp_path, straight):
     folder = tmp_path / "partial"
     with pytest.raises(Kill):
-        _train(SPECS, folder, _kill_after(20))
+        _train(SPECS, folder, kill_after(20))
     path = partial_path(folder, [s.key for s in SPECS])
     assert path.exists()
     with np.load(path) as data:
@@ -84,7 +69,7 @@ def test_kill_after_training_skips_training(tmp_path, straight):
 def test_executor_resumes_and_removes_the_partial_file(tmp_path, straight):
     store = RunStore(tmp_path / "runs")
     with pytest.raises(Kill):
-        _train(SPECS, partial_dir(store), _kill_after(20))
+        _train(SPECS, partial_dir(store), kill_after(20))
     path = partial_path(partial_dir(store), [s.key for s in SPECS])
     assert path.exists()
     seen = []
@@ -108,7 +93,7 @@ def test_corrupt_partial_file_is_a_clear_error(tmp_path):
 def test_partial_file_of_other_runs_is_a_clear_error(tmp_path):
     folder = tmp_path / "partial"
     with pytest.raises(Kill):
-        _train(SPECS, folder, _kill_after(8))
+        _train(SPECS, folder, kill_after(8))
     other = [SPECS[0], SPECS[1].replace(seed=9)]
     target = partial_path(folder, [s.key for s in other])
     shutil.copy(partial_path(folder, [s.key for s in SPECS]), target)
@@ -119,7 +104,7 @@ def test_partial_file_of_other_runs_is_a_clear_error(tmp_path):
 def test_partial_file_missing_state_is_a_clear_error(tmp_path):
     folder = tmp_path / "partial"
     with pytest.raises(Kill):
-        _train(SPECS, folder, _kill_after(8))
+        _train(SPECS, folder, kill_after(8))
     path = partial_path(folder, [s.key for s in SPECS])
     with np.load(path) as data:
         arrays = {name: data[name] for name in data.files if name != "env.rng"}

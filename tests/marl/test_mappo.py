@@ -9,7 +9,7 @@ from mtsearch.algos.partial import partial_path
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
-from tests.resume_checks import assert_same_run
+from tests.resume_checks import Kill, assert_same_run, kill_after
 
 
 @pytest.mark.parametrize(
@@ -90,10 +90,6 @@ SPECS = [
 EVERY = 12  # saves after 12, 24 and 36 episodes (batches of 4)
 
 
-class Kill(KeyboardInterrupt):
-    """Stands for the process being killed."""
-
-
 def _train(specs, folder, progress=None):
     algo = get_algorithm("mappo")
     return {
@@ -109,15 +105,8 @@ def straight():
 
 def test_killed_population_resumes_bit_for_bit(tmp_path, straight):
     folder = tmp_path / "partial"
-    calls = []
-
-    def progress(n):
-        calls.append(n)
-        if len(calls) == 7:  # 7 batches of 4 episodes: killed after episode 28
-            raise Kill
-
     with pytest.raises(Kill):
-        _train(SPECS, folder, progress)
+        _train(SPECS, folder, kill_after(7))  # 7 batches of 4 episodes: killed after 28
     path = partial_path(folder, [s.key for s in SPECS])
     with np.load(path) as data:
         assert '"episode": 24' in str(data["__meta__"])  # the last write before the kill

@@ -17,7 +17,7 @@ from mtsearch.algos.partial import (
 )
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
-from tests.resume_checks import assert_same_run
+from tests.resume_checks import Kill, assert_same_run
 
 ENV = EnvConfig(n_agents=2, n_targets=3, max_steps=20)
 # The ring (6 episodes) wraps long before the end; targets are copied every 5 episodes.
@@ -37,10 +37,6 @@ CASES = {
     "maven": ({**BUDGET, "envs_per_run": 2}, 5),
     "iql": ({**BUDGET, "game": "two-step"}, 4),
 }
-
-
-class Kill(KeyboardInterrupt):
-    """Stands for the process being killed."""
 
 
 def _specs(algo):
