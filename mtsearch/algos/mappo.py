@@ -35,6 +35,7 @@ from mtsearch import rng
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
+    TrainingDiverged,
     checkpoint_arrays,
     checkpoint_columns,
     load_partial,
@@ -43,7 +44,7 @@ from mtsearch.algos.partial import (
 )
 from mtsearch.algos.policy import fill_inputs, input_dim
 from mtsearch.algos.registry import population_specs
-from mtsearch.algos.reinforce import TrainingDiverged, check_device, single_thread
+from mtsearch.algos.reinforce import check_device, single_thread
 from mtsearch.games import GAMES, make_env
 from mtsearch.protocol import (
     CHECKPOINT_STREAM,
