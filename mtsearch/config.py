@@ -8,14 +8,13 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from mtsearch.readings import without_defaults
+from mtsearch.config_mixin import ConfigMixin
 from mtsearch.validation import (
     check_bool,
     check_choice,
     check_int,
     check_real,
     fail,
-    reject_unknown,
 )
 
 START_MODES = ("distributed", "centralized")
@@ -27,11 +26,13 @@ _OWNER = "EnvConfig"
 
 
 @dataclass(frozen=True)
-class EnvConfig:
+class EnvConfig(ConfigMixin):
     """Search-model parameters; defaults are paper Table 1 and SPEC §1.
 
     Algorithm parameters of Table 1 (epsilon, omega2, M_e) live in the algorithm configs.
     """
+
+    READING_DEFAULTS = READING_DEFAULTS
 
     width: float = 100.0  # m
     height: float = 100.0  # n
@@ -164,25 +165,6 @@ class EnvConfig:
     @property
     def n_actions(self) -> int:
         return len(self.yaw_actions_deg)
-
-    def replace(self, **changes: Any) -> EnvConfig:
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as JSON values; the readings of SPEC §2.1 only away from their defaults,
-        so the configs (and run keys) from before those fields existed stay as they were."""
-        d = without_defaults(dataclasses.asdict(self), READING_DEFAULTS)
-        for k, v in d.items():
-            if isinstance(v, tuple):
-                d[k] = [list(p) if isinstance(p, tuple) else p for p in v]
-        return d
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> EnvConfig:
-        if not isinstance(data, dict):
-            raise ValueError(f"{_OWNER}.from_dict: expected a mapping, got {type(data).__name__}")
-        reject_unknown(_OWNER, data, field_names())
-        return cls(**data)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)

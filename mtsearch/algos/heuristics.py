@@ -10,7 +10,6 @@ same distribution.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -22,11 +21,12 @@ import numpy as np
 
 from mtsearch.algos.registry import population_specs
 from mtsearch.config import EnvConfig
-from mtsearch.validation import check_int, reject_unknown
+from mtsearch.config_mixin import ConfigMixin
+from mtsearch.validation import check_int
 
 
 @dataclass(frozen=True)
-class HeuristicConfig:
+class HeuristicConfig(ConfigMixin):
     checkpoints: int = 51  # paper protocol episodes (one per checkpoint stream)
     final_episodes: int = 500  # final protocol episodes
 
@@ -34,16 +34,6 @@ class HeuristicConfig:
         o = type(self).__name__
         check_int(o, "checkpoints", self.checkpoints, 1, 100_000)
         check_int(o, "final_episodes", self.final_episodes, 1)
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> HeuristicConfig:
-        if not isinstance(data, dict):
-            raise ValueError(f"{cls.__name__}.from_dict: expected a mapping, got {data!r}")
-        reject_unknown(cls.__name__, data, (f.name for f in dataclasses.fields(cls)))
-        return cls(**data)
 
 
 class RandomPolicy:

@@ -18,7 +18,6 @@ n_rollout_threads envs), all K·E envs in one numba BatchedSearchEnv, one torch 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -45,6 +44,7 @@ from mtsearch.algos.partial import (
 from mtsearch.algos.policy import fill_inputs, input_dim
 from mtsearch.algos.registry import population_specs
 from mtsearch.algos.reinforce import check_device, single_thread
+from mtsearch.config_mixin import ConfigMixin
 from mtsearch.games import GAMES, make_env
 from mtsearch.protocol import (
     CHECKPOINT_STREAM,
@@ -56,7 +56,7 @@ from mtsearch.protocol import (
     run_episodes,
 )
 from mtsearch.runs import build_result
-from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
+from mtsearch.validation import check_choice, check_int, check_real, fail
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
 # Learner diagnostics of each PPO batch, stored on each of the batch's episodes.
@@ -68,7 +68,7 @@ SAMPLE_STREAM = 3 << 20
 
 
 @dataclass(frozen=True)
-class MappoConfig:
+class MappoConfig(ConfigMixin):
     """MAPPO hyper-parameters; defaults from marlbenchmark/on-policy onpolicy/config.py unless
     said otherwise (γ is the env's, EnvConfig.gamma)."""
 
@@ -124,16 +124,6 @@ class MappoConfig:
         check_choice(o, "matmul_precision", self.matmul_precision, ("float32", "bfloat16"))
         check_int(o, "checkpoints", self.checkpoints, 2, self.episodes + 1)
         check_int(o, "final_episodes", self.final_episodes, 1, 10**7)
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> MappoConfig:
-        if not isinstance(data, dict):
-            fail(cls.__name__, "from_dict", data, "a mapping of field names to values")
-        reject_unknown(cls.__name__, data, [f.name for f in dataclasses.fields(cls)])
-        return cls(**data)
 
 
 # Networks -----------------------------------------------------------------------------------

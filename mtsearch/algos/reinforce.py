@@ -14,7 +14,6 @@ same numbers, bit for bit, alone or in any population.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import json
 import math
@@ -49,6 +48,7 @@ from mtsearch.algos.policy import (
 from mtsearch.algos.registry import population_specs
 from mtsearch.algos.selection import GREEDY, SAMPLE, SELECTIONS, Selector, select_actions
 from mtsearch.config import EnvConfig
+from mtsearch.config_mixin import ConfigMixin
 from mtsearch.protocol import (
     CHECKPOINT_STREAM,
     TRAIN_STREAM,
@@ -57,9 +57,8 @@ from mtsearch.protocol import (
     final_protocol,
     run_episodes,
 )
-from mtsearch.readings import without_defaults
 from mtsearch.runs import build_result
-from mtsearch.validation import check_choice, check_int, check_real, fail, reject_unknown
+from mtsearch.validation import check_choice, check_int, check_real, fail
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
 # Learner diagnostics per training episode (SPEC §2.1): mean entropy of softmax(h) over the
@@ -88,8 +87,10 @@ EVAL_SAMPLE_STREAM = 1 << 32
 
 
 @dataclass(frozen=True)
-class ReinforceConfig:
+class ReinforceConfig(ConfigMixin):
     """Improved REINFORCE hyper-parameters (paper Table 1 and SPEC §2)."""
+
+    READING_DEFAULTS = READING_DEFAULTS
 
     episodes: int = 10000  # M_e
     omega2: float = 0.95  # ω₂ of Eq. 21
@@ -157,16 +158,6 @@ class ReinforceConfig:
             return max(self.eps_min, self.eps_start - self.eps_decay * episode)
         frac = episode / (self.episodes - 1) if self.episodes > 1 else 1.0
         return self.eps_start + (self.eps_end - self.eps_start) * frac
-
-    def to_dict(self) -> dict[str, Any]:
-        return without_defaults(dataclasses.asdict(self), READING_DEFAULTS)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> ReinforceConfig:
-        if not isinstance(data, dict):
-            fail(cls.__name__, "from_dict", data, "a mapping of field names to values")
-        reject_unknown(cls.__name__, data, [f.name for f in dataclasses.fields(cls)])
-        return cls(**data)
 
 
 @dataclass(frozen=True)

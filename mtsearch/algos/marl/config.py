@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
-from typing import Any
 
-from mtsearch.validation import check_bool, check_choice, check_int, check_real, reject_unknown
+from mtsearch.config_mixin import ConfigMixin
+from mtsearch.validation import check_bool, check_choice, check_int, check_real
 
 GAMES = ("search", "two-step", "matrix-qtran")
 
 
 @dataclass(frozen=True)
-class QConfig:
+class QConfig(ConfigMixin):
     """Fields shared by every value-based baseline (PyMARL default.yaml + qmix.yaml)."""
 
     episodes: int = 10_000  # M_e, training episodes per run
@@ -56,19 +55,6 @@ class QConfig:
         check_int(o, "episodes", self.episodes, self.checkpoints - 1)
         check_int(o, "final_episodes", self.final_episodes, 1)
         check_choice(o, "game", self.game, GAMES)
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> QConfig:
-        if not isinstance(data, dict):
-            raise ValueError(f"{cls.__name__}.from_dict: expected a mapping, got {data!r}")
-        reject_unknown(cls.__name__, data, (f.name for f in dataclasses.fields(cls)))
-        return cls(**data)
-
-    def replace(self, **changes: Any) -> QConfig:
-        return dataclasses.replace(self, **changes)
 
 
 @dataclass(frozen=True)
