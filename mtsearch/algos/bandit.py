@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from mtsearch.algos.optim import StackedRMSprop
 from mtsearch.algos.reinforce import (
     ReinforceConfig,
-    StackedRMSprop,
     centre_returns,
     discounted_returns,
     reinforce_loss,

@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 
 from mtsearch import rng
+from mtsearch.algos.optim import StackedAdam
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
@@ -241,35 +242,6 @@ def matmul_precision(device: torch.device, precision: str):
 
 
 # Learner parts ------------------------------------------------------------------------------
-
-
-class StackedAdam:
-    """torch.optim.Adam (β = 0.9, 0.999) on stacked [K, ...] parameters, each run's gradient
-    first clipped to its own global norm max_norm (clip_grad_norm_ applied run by run)."""
-
-    def __init__(self, params: list[torch.Tensor], lr: float, eps: float, max_norm: float):
-        self.params, self.lr, self.eps, self.max_norm = params, lr, eps, max_norm
-        self.beta1, self.beta2 = 0.9, 0.999
-        self.m = [torch.zeros_like(p) for p in params]
-        self.v = [torch.zeros_like(p) for p in params]
-        self.t = 0
-
-    @torch.no_grad()
-    def step(self) -> torch.Tensor:
-        """Clip and apply each run's gradient; returns the norms before clipping [K]."""
-        norms = sum(p.grad.pow(2).sum(dim=tuple(range(1, p.ndim))) for p in self.params).sqrt()
-        if not torch.isfinite(norms).all():
-            raise TrainingDiverged(torch.nonzero(~torch.isfinite(norms)).flatten().tolist())
-        coef = (self.max_norm / (norms + 1e-6)).clamp(max=1.0)
-        self.t += 1
-        bias1, bias2 = 1.0 - self.beta1**self.t, 1.0 - self.beta2**self.t
-        for p, m, v in zip(self.params, self.m, self.v, strict=True):
-            g = p.grad * coef.view((-1,) + (1,) * (p.ndim - 1))
-            m.mul_(self.beta1).add_(g, alpha=1.0 - self.beta1)
-            v.mul_(self.beta2).addcmul_(g, g, value=1.0 - self.beta2)
-            p.addcdiv_(m, v.sqrt() / math.sqrt(bias2) + self.eps, value=-self.lr / bias1)
-            p.grad = None
-        return norms
 
 
 class ValueNorm:

@@ -28,6 +28,7 @@ import torch
 from numba import njit
 
 from mtsearch import rng
+from mtsearch.algos.optim import StackedRMSprop
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
@@ -282,59 +283,6 @@ def single_thread() -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
-
-
-class StackedRMSprop:
-    """RMSprop with per-run hyper-parameters on stacked [K, ...] parameters, with per-run
-    global grad-norm clipping (as torch's clip_grad_norm_ applied to each run alone)."""
-
-    def __init__(self, params: list[torch.Tensor], lr, alpha, eps, max_norm) -> None:
-        self.params = params
-        k = params[0].shape[0]
-        dev = params[0].device
-
-        def per_run(v) -> torch.Tensor:
-            return torch.as_tensor(np.asarray(v, dtype=np.float32), device=dev).reshape(k)
-
-        self.lr, self.alpha, self.eps = per_run(lr), per_run(alpha), per_run(eps)
-        self.max_norm = per_run(max_norm)
-        self.square_avg = [torch.zeros_like(p) for p in params]
-
-    def grad_norms(self) -> torch.Tensor:
-        """Global grad norm of each run [K]. Summed in float32; where that sum overflows, the
-        run's norm is summed again in float64 (finite unless the norm itself exceeds float32)."""
-        norms = self._sum_squares(torch.float32).sqrt()
-        over = torch.isinf(norms)
-        if over.any():
-            wide = self._sum_squares(torch.float64).sqrt()
-            norms = torch.where(over, wide.to(torch.float32), norms)
-        return norms
-
-    def _sum_squares(self, dtype: torch.dtype) -> torch.Tensor:
-        total = None
-        for p in self.params:
-            s = p.grad.to(dtype).pow(2).sum(dim=tuple(range(1, p.ndim)))
-            total = s if total is None else total + s
-        return total
-
-    @torch.no_grad()
-    def step(self) -> torch.Tensor:
-        """Clip and apply each run's gradient; returns the norms before clipping [K]. With a
-        non-finite norm in any run nothing is applied and TrainingDiverged names the runs."""
-        norms = self.grad_norms()
-        bad = ~torch.isfinite(norms)
-        if bad.any():
-            for p in self.params:
-                p.grad = None
-            raise TrainingDiverged(torch.nonzero(bad).flatten().tolist())
-        coef = (self.max_norm / (norms + 1e-6)).clamp(max=1.0)
-        for p, sq in zip(self.params, self.square_avg, strict=True):
-            shape = (-1,) + (1,) * (p.ndim - 1)
-            g = p.grad * coef.view(shape)
-            sq.mul_(self.alpha.view(shape)).addcmul_(g, g * (1.0 - self.alpha).view(shape))
-            p.sub_(self.lr.view(shape) * g / (sq.sqrt() + self.eps.view(shape)))
-            p.grad = None
-        return norms
 
 
 class StackGreedyPolicy:

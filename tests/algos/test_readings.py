@@ -263,13 +263,13 @@ def test_non_finite_gradient_stops_with_one_line_and_keeps_state(tmp_path, monke
 
 
 def test_float32_overflowing_norm_is_summed_again_in_float64():
-    from mtsearch.algos.reinforce import StackedRMSprop
+    from mtsearch.algos.optim import StackedRMSprop, run_grad_norms
 
     p = torch.zeros(2, 4, requires_grad=True)
     p.grad = torch.tensor([[2e19, 2e19, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])
     opt = StackedRMSprop([p], [1e-3] * 2, [0.99] * 2, [1e-8] * 2, [10.0] * 2)
-    assert torch.isinf(opt._sum_squares(torch.float32)[0])
-    norms = opt.grad_norms()
+    assert torch.isinf(p.grad.pow(2).sum(1)[0])
+    norms = run_grad_norms([p])
     assert norms[0].item() == pytest.approx(math.sqrt(2) * 2e19, rel=1e-6)
     assert norms[1].item() == 1.0
     opt.step()

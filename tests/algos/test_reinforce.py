@@ -7,12 +7,12 @@ import pytest
 import torch
 
 from mtsearch.algos import get_algorithm
+from mtsearch.algos.optim import StackedRMSprop
 from mtsearch.algos.policy import PolicyStack
 from mtsearch.algos.reinforce import (
     PlainReinforceConfig,
     PopulationTrainer,
     ReinforceConfig,
-    StackedRMSprop,
     discounted_returns,
     mixed_log_prob,
     reinforce_loss,
