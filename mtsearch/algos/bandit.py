@@ -15,13 +15,13 @@ import numpy as np
 import torch
 
 from mtsearch.algos.optim import StackedRMSprop
+from mtsearch.algos.population import single_thread
 from mtsearch.algos.reinforce import (
     ReinforceConfig,
     centre_returns,
     discounted_returns,
     reinforce_loss,
     selector_mode,
-    single_thread,
 )
 from mtsearch.algos.selection import Selector
 from mtsearch.validation import check_int, check_real, fail

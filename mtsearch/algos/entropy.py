@@ -9,7 +9,8 @@ import numpy as np
 import torch
 
 from mtsearch.algos.policy import PolicyStack
-from mtsearch.algos.reinforce import StackGreedyPolicy, single_thread
+from mtsearch.algos.population import single_thread
+from mtsearch.algos.reinforce import StackGreedyPolicy
 from mtsearch.protocol import FINAL_STREAM, run_episodes
 from mtsearch.runs import RunResult
 from mtsearch.validation import check_int

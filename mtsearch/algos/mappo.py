@@ -43,8 +43,8 @@ from mtsearch.algos.partial import (
     save_partial,
 )
 from mtsearch.algos.policy import fill_inputs, input_dim
+from mtsearch.algos.population import check_device, single_thread
 from mtsearch.algos.registry import population_specs
-from mtsearch.algos.reinforce import check_device, single_thread
 from mtsearch.config_mixin import ConfigMixin
 from mtsearch.games import GAMES, make_env
 from mtsearch.protocol import (

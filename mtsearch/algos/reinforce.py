@@ -13,13 +13,12 @@ same numbers, bit for bit, alone or in any population.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import math
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,13 +30,6 @@ from mtsearch import rng
 from mtsearch.algos.optim import StackedRMSprop
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
-    PartialStateError,
-    TrainingDiverged,
-    checkpoint_arrays,
-    checkpoint_columns,
-    load_partial,
-    partial_path,
-    save_partial,
 )
 from mtsearch.algos.policy import (
     PolicyStack,
@@ -46,19 +38,14 @@ from mtsearch.algos.policy import (
     input_dim,
     new_records,
 )
-from mtsearch.algos.registry import population_specs
+from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer
 from mtsearch.algos.selection import GREEDY, SAMPLE, SELECTIONS, Selector, select_actions
 from mtsearch.config import EnvConfig
 from mtsearch.config_mixin import ConfigMixin
 from mtsearch.protocol import (
-    CHECKPOINT_STREAM,
     TRAIN_STREAM,
-    checkpoint_episodes,
     episode_summary,
-    final_protocol,
-    run_episodes,
 )
-from mtsearch.runs import build_result
 from mtsearch.validation import check_choice, check_int, check_real, fail
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
@@ -78,10 +65,6 @@ READING_DEFAULTS = {
     "eps_decay": 0.00064,
     "eps_min": 0.02,
 }
-# Partial files (mtsearch.algos.partial) of this trainer; bump when their contents change or
-# the numerics do (2: the fused numba forward rounds differently, so a task never resumes
-# across the change half in one rounding and half in the other; 3: the diagnostics curves).
-PARTIAL_TRAINER, PARTIAL_VERSION = "reinforce-population", 3
 # S2's evaluation draws: stream key (seed, EVAL_SAMPLE_STREAM + the episode's env stream), above
 # every env and selection stream.
 EVAL_SAMPLE_STREAM = 1 << 32
@@ -262,29 +245,6 @@ def episode_diagnostics(
     }
 
 
-def check_device(device) -> torch.device:
-    """A usable torch device, or one ValueError naming the allowed values."""
-    allowed = "'cpu' or an available accelerator such as 'cuda' / 'cuda:0'"
-    try:
-        dev = torch.device(device)
-    except (RuntimeError, TypeError):
-        fail("train", "device", device, allowed)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        fail("train", "device", device, allowed + " (no CUDA device is available here)")
-    return dev
-
-
-@contextlib.contextmanager
-def single_thread() -> Iterator[None]:
-    """torch on one intra-op thread: its matrices here are tiny, so threads only add waits."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
 class StackGreedyPolicy:
     """ε = 0 play of a PolicyStack's runs, for the evaluation protocols: argmax p, or (runs
     with sample[k], SPEC §2.1 S2) a ~ p drawn from a stream keyed on the episode."""
@@ -353,67 +313,18 @@ def selector_mode(config: ReinforceConfig) -> str:
     return config.selection
 
 
-class Reinforce:
-    """The registry object of "reinforce-ap" / "reinforce" (same trainer, other defaults)."""
-
-    def __init__(self, name: str, config_cls: type[ReinforceConfig]) -> None:
-        self.name = name
-        self.config_cls = config_cls
-
-    def population_key(self, spec) -> tuple:
-        cfg = self.config_cls.from_dict(dict(spec.algo_config))
-        env = spec.env
-        return (
-            "reinforce",
-            env.n_agents,
-            env.n_targets,
-            env.max_steps,
-            env.n_actions,
-            cfg.episodes,
-            cfg.hidden,
-            cfg.checkpoints,
-            cfg.final_episodes,
-        )
-
-    def train(
-        self,
-        specs,
-        device="cpu",
-        progress: Callable[[int], None] | None = None,
-        checkpoint_dir: str | os.PathLike[str] | None = None,
-        checkpoint_every: int = CHECKPOINT_EVERY,
-    ) -> Iterator:
-        """Train the specs (one population) and yield each run's RunResult when final.
-
-        With a checkpoint_dir the population's state is saved there every checkpoint_every
-        training episodes and once trained, and a call with the same specs resumes from it;
-        the caller removes it (`partial.discard_partial`) once the results are stored.
-        """
-        specs = population_specs(self, specs)
-        configs = [self.config_cls.from_dict(dict(s.algo_config)) for s in specs]
-        trainer = PopulationTrainer(
-            [s.env for s in specs],
-            configs,
-            [s.seed for s in specs],
-            check_device(device),
-            progress,
-            checkpoint_dir=checkpoint_dir,
-            checkpoint_every=checkpoint_every,
-            members=[s.key for s in specs],
-        )
-        trainer.train()
-        yield from trainer.results(specs)
-
-
-class PopulationTrainer:
+class ReinforceTrainer(PopulationTrainer):
     """Trains K runs (env config, ReinforceConfig, seed) together; see the module docstring.
 
-    With a checkpoint_dir, train() saves the complete state (weights, optimizer, RNG streams,
-    curves, checkpoint-protocol episodes) to the task's partial file after every
-    checkpoint_every training episodes and once trained, and resumes from that file when it
-    exists: the numbers are the same, bit for bit, as without the interruption. `members`
-    names the runs (RunSpec keys; by default a hash of each run's configs and seed).
+    `members` names the runs (RunSpec keys; by default a hash of each run's configs and
+    seed).
     """
+
+    # Bumped when the partial file's contents change or the numerics do (2: the fused numba
+    # forward rounds differently, so a task never resumes across the change half in one
+    # rounding and half in the other; 3: the diagnostics curves).
+    PARTIAL_TRAINER, PARTIAL_VERSION = "reinforce-population", 3
+    ONE_THREAD = True
 
     def __init__(
         self,
@@ -428,29 +339,28 @@ class PopulationTrainer:
     ) -> None:
         from mtsearch.env import BatchedSearchEnv, observation_dim
 
-        self.env_configs, self.configs = list(env_configs), list(configs)
-        self.seeds = [int(s) for s in seeds]
-        self.device = torch.device(device)
-        self.progress = progress
-        check_int("PopulationTrainer", "checkpoint_every", checkpoint_every, 1)
-        self.checkpoint_every = checkpoint_every
+        configs = list(configs)
         if members is None:
             members = [
-                _run_identity(e, c, s)
-                for e, c, s in zip(self.env_configs, self.configs, self.seeds, strict=True)
+                _run_identity(e, c, s) for e, c, s in zip(env_configs, configs, seeds, strict=True)
             ]
-        self.members = [str(m) for m in members]
-        if len(self.members) != len(self.seeds):
-            fail("PopulationTrainer", "members", members, f"{len(self.seeds)} names, one per run")
-        self.partial = None
-        if checkpoint_dir is not None:
-            if len(set(self.members)) != len(self.members):
-                fail("PopulationTrainer", "members", members, "distinct runs to checkpoint")
-            self.partial = partial_path(checkpoint_dir, self.members)
-        e0, c0 = self.env_configs[0], self.configs[0]
-        self.k = len(self.seeds)
+        c0 = configs[0]
+        super().__init__(
+            "ReinforceTrainer",
+            members,
+            seeds,
+            env_configs,
+            episodes=c0.episodes,
+            checkpoints=c0.checkpoints,
+            final_episodes=c0.final_episodes,
+            progress=progress,
+            checkpoint_dir=checkpoint_dir,
+            checkpoint_every=checkpoint_every,
+        )
+        self.configs = configs
+        self.device = torch.device(device)
+        e0 = self.env_configs[0]
         self.n, self.t_max, self.n_act = e0.n_agents, e0.max_steps, e0.n_actions
-        self.episodes = c0.episodes
         self.stack = PolicyStack.init(
             self.seeds,
             input_dim(observation_dim(self.n), self.n, self.n_act),
@@ -477,7 +387,6 @@ class PopulationTrainer:
         self.curves = {
             key: np.zeros((self.k, self.episodes)) for key in CURVE_KEYS + DIAGNOSTIC_KEYS
         }
-        self.ckpt_at = checkpoint_episodes(self.episodes, c0.checkpoints)
         self.ckpt = {key: [] for key in CURVE_KEYS + ("success",)}
         self.eval_sample = np.array([c.eval_action == "sample" for c in self.configs])
         self.behaviour = np.array([c.log_prob == "behaviour" for c in self.configs])
@@ -486,81 +395,31 @@ class PopulationTrainer:
             [self.n if c.loss_norm == "steps_agents" else 1 for c in self.configs]
         )
         self.omega2 = np.array([c.omega2 for c in self.configs], dtype=np.float32)
-        self.wall_s = 0.0
         # On the CPU: hand BPTT from rollout records; elsewhere: autograd through `sequence`.
         self.fast = self.device.type == "cpu"
         self.rec = (
             new_records(self.k, self.t_max, self.n, c0.hidden, self.n_act) if self.fast else None
         )
 
-    def train(self) -> None:
-        with single_thread():
-            self._train()
+    def _policy(self, runs) -> StackGreedyPolicy:
+        runs = list(runs)
+        if len(runs) == self.k:
+            return StackGreedyPolicy(self.stack, self.eval_sample)
+        return StackGreedyPolicy(self.stack.select(runs), self.eval_sample[runs])
 
-    def _train(self) -> None:
-        start = time.perf_counter()
-        first, ckpt, before = self._resume()
-        if first and self.progress is not None:
-            self.progress(self.k * first)
-        for ep in range(first, self.episodes):
-            while ckpt < len(self.ckpt_at) and self.ckpt_at[ckpt] == ep:
-                self._checkpoint(ckpt)
-                ckpt += 1
-            self._episode(ep)
-            if (ep + 1) % self.checkpoint_every == 0 and ep + 1 < self.episodes:
-                self._save(ep + 1, ckpt, before + time.perf_counter() - start)
-            if self.progress is not None:
-                self.progress(self.k)
-        while ckpt < len(self.ckpt_at):
-            self._checkpoint(ckpt)
-            ckpt += 1
-        self.wall_s = before + time.perf_counter() - start
-        if first < self.episodes:
-            # Trained: a kill during the final protocol (results) then costs no training.
-            self._save(self.episodes, ckpt, self.wall_s)
+    def _weights(self, r: int) -> dict[str, np.ndarray]:
+        return self.stack.run_weights(r)
 
-    def _state(self, ckpt: int) -> dict[str, np.ndarray]:
-        """Everything that carries from one training episode to the next, per run."""
+    def _model_state(self) -> tuple[dict, dict[str, np.ndarray]]:
         state = {f"param.{n}": t.detach().cpu().numpy() for n, t in self.stack.params.items()}
         for i, sq in enumerate(self.opt.square_avg):
             state[f"rmsprop.{i}"] = sq.cpu().numpy()
         state["env.rng"] = self.env.get_rng_state()
         for name, arr in self.selector.get_rng_state().items():
             state[f"selector.{name}"] = arr
-        for key, v in self.curves.items():
-            state[f"curve.{key}"] = v
-        done = {key: cols[:ckpt] for key, cols in self.ckpt.items()}
-        state.update(checkpoint_arrays(done, self.k, len(self.ckpt_at)))
-        return state
+        return {}, state
 
-    def _save(self, next_episode: int, ckpt: int, wall_s: float) -> None:
-        if self.partial is None:
-            return
-        meta = {"episode": next_episode, "checkpoints_done": ckpt, "wall_s": wall_s}
-        save_partial(
-            self.partial, PARTIAL_TRAINER, PARTIAL_VERSION, self.members, meta, self._state(ckpt)
-        )
-
-    def _resume(self) -> tuple[int, int, float]:
-        """(first training episode, checkpoints done, wall seconds so far) from the partial
-        file, its state restored; (0, 0, 0.0) without one."""
-        if self.partial is None:
-            return 0, 0, 0.0
-        loaded = load_partial(
-            self.partial, PARTIAL_TRAINER, PARTIAL_VERSION, self.members, self._state(0)
-        )
-        if loaded is None:
-            return 0, 0, 0.0
-        meta, state = loaded
-        first, ckpt, wall = meta.get("episode"), meta.get("checkpoints_done"), meta.get("wall_s")
-        due = np.searchsorted(self.ckpt_at, first, side="left") if isinstance(first, int) else -1
-        if not (
-            isinstance(first, int)
-            and 0 < first <= self.episodes
-            and ckpt == (len(self.ckpt_at) if first == self.episodes else due)
-            and isinstance(wall, float)
-        ):
-            raise PartialStateError(f"{self.partial}: inconsistent progress fields {meta!r}")
+    def _restore_model(self, meta: dict, state: dict[str, np.ndarray]) -> None:
         with torch.no_grad():
             for n, t in self.stack.params.items():
                 t.copy_(torch.from_numpy(state[f"param.{n}"]))
@@ -570,23 +429,8 @@ class PopulationTrainer:
         self.selector.set_rng_state(
             {"states": state["selector.states"], "actions": state["selector.actions"]}
         )
-        for key in self.curves:
-            self.curves[key][...] = state[f"curve.{key}"]
-        self.ckpt = checkpoint_columns(state, list(self.ckpt), ckpt)
-        return first, ckpt, wall
 
-    def _checkpoint(self, c: int) -> None:
-        res = run_episodes(
-            StackGreedyPolicy(self.stack, self.eval_sample),
-            self.env_configs,
-            self.seeds,
-            CHECKPOINT_STREAM + c,
-            1,
-        )
-        for key in self.ckpt:
-            self.ckpt[key].append(res[key][:, 0])
-
-    def _episode(self, ep: int) -> None:
+    def _train_batch(self, ep: int) -> None:
         t0 = time.perf_counter()
         k, n, dev, t_max = self.k, self.n, self.device, self.t_max
         eps = np.array([c.epsilon(ep) for c in self.configs])
@@ -654,54 +498,44 @@ class PopulationTrainer:
             self.stack.accumulate_grads(xs, self.rec, lengths, loss_fn)
         else:
             loss_fn(self.stack.sequence(torch.from_numpy(xs).to(dev))).backward()
-        try:
-            diagnostics["grad_norm"] = self.opt.step().cpu().numpy()
-        except TrainingDiverged as err:
-            raise self._diverged(err.runs, ep) from None
+        diagnostics["grad_norm"] = self.opt.step().cpu().numpy()
         wall = time.perf_counter() - t0
         res = episode_summary(self.env, rewards.sum(axis=1), wall)
         res.update(diagnostics)
         for key in self.curves:
             self.curves[key][:, ep] = res[key]
 
-    def _diverged(self, runs: list[int], ep: int) -> TrainingDiverged:
-        """One line: which run, which episode, its last finite norm, where its state is kept."""
-        r = runs[0]
-        finite = self.curves["grad_norm"][r, :ep]
-        last = f"{finite[-1]:.3g}" if ep > 0 else "none (first episode)"
-        kept = f"; its last saved state is kept in {self.partial}" if self.partial else ""
-        return TrainingDiverged(
-            runs,
-            f"run {self.members[r]} diverged at training episode {ep}: its gradient norm is not "
-            f"finite (last finite norm {last}); no update applied{kept}",
+
+class Reinforce(PopulationAlgorithm):
+    """The registry object of "reinforce-ap" / "reinforce" (same trainer, other defaults)."""
+
+    trainer_cls = ReinforceTrainer
+
+    def population_key(self, spec) -> tuple:
+        """Runs with other hyper-parameters train together: each run has its own."""
+        cfg = self.config(spec)
+        env = spec.env
+        return (
+            "reinforce",
+            env.n_agents,
+            env.n_targets,
+            env.max_steps,
+            env.n_actions,
+            cfg.episodes,
+            cfg.hidden,
+            cfg.checkpoints,
+            cfg.final_episodes,
         )
 
-    def results(self, specs) -> Iterator:
-        """Final protocol per run, then its RunResult (yielded one run at a time)."""
-        checkpoints = {key: np.stack(v, axis=1) for key, v in self.ckpt.items()}
-        for r, spec in enumerate(specs):
-            with single_thread():
-                yield self._result(r, spec, checkpoints)
-
-    def _result(self, r: int, spec, checkpoints: dict[str, np.ndarray]):
-        start = time.perf_counter()
-        env_cfg, cfg = self.env_configs[r], self.configs[r]
-        policy = StackGreedyPolicy(self.stack.select([r]), self.eval_sample[r : r + 1])
-        final, trajectory = final_protocol(policy, env_cfg, self.seeds[r], cfg.final_episodes)
-        curves = {key: v[r].copy() for key, v in self.curves.items()}
-        ckpt = {key: v[r] for key, v in checkpoints.items()}
-        ckpt["episode"] = self.ckpt_at.copy()
-        # A population's training time is shared evenly between its runs.
-        wall = self.wall_s / self.k + (time.perf_counter() - start)
-        return build_result(
-            spec,
-            curves=curves,
-            checkpoints=ckpt,
-            final_episodes=final,
-            trajectory=trajectory,
-            weights=self.stack.run_weights(r),
-            wall_time_s=wall,
-            episodes=self.episodes,
+    def make_trainer(self, specs: list, device, progress, **resume) -> ReinforceTrainer:
+        return ReinforceTrainer(
+            [s.env for s in specs],
+            [self.config(s) for s in specs],
+            [s.seed for s in specs],
+            device,
+            progress,
+            members=[s.key for s in specs],
+            **resume,
         )
 
 
@@ -726,7 +560,7 @@ def compare_selections(
     (CURVE_KEYS → [len(seeds), episodes])."""
     runs = [(s, seed) for s in selections for seed in seeds]
     configs = [ReinforceConfig(**{**config, "selection": s}) for s, _ in runs]
-    trainer = PopulationTrainer([env_config] * len(runs), configs, [seed for _, seed in runs])
+    trainer = ReinforceTrainer([env_config] * len(runs), configs, [seed for _, seed in runs])
     trainer.train()
     out = {}
     for i, s in enumerate(selections):

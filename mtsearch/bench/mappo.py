@@ -14,7 +14,7 @@ import time
 import torch
 
 from mtsearch.algos.mappo import MappoConfig, MappoGreedyPolicy, MappoTrainer
-from mtsearch.algos.reinforce import single_thread
+from mtsearch.algos.population import single_thread
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import FINAL_STREAM, run_episodes
 from mtsearch.runs import RunSpec

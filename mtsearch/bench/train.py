@@ -15,8 +15,8 @@ import torch
 
 from mtsearch.algos.policy import RecurrentPolicy, build_inputs, input_dim
 from mtsearch.algos.reinforce import (
-    PopulationTrainer,
     ReinforceConfig,
+    ReinforceTrainer,
     StackGreedyPolicy,
     discounted_returns,
     mixed_log_prob,
@@ -39,11 +39,11 @@ def _engine_rate(k: int, episodes: int, **readings) -> tuple[float, float]:
     """Training episodes per wall second and per CPU second of a K-run population."""
     env = EnvConfig()
     cfg = ReinforceConfig(episodes=episodes + 1, checkpoints=2, **readings)
-    tr = PopulationTrainer([env] * k, [cfg] * k, list(range(k)))
-    tr._episode(0)
+    tr = ReinforceTrainer([env] * k, [cfg] * k, list(range(k)))
+    tr._train_batch(0)
     start, cpu = time.perf_counter(), time.process_time()
     for ep in range(1, episodes + 1):
-        tr._episode(ep)
+        tr._train_batch(ep)
     return k * episodes / (time.perf_counter() - start), k * episodes / (time.process_time() - cpu)
 
 
@@ -98,7 +98,7 @@ def _eval_rate(n_episodes: int) -> float:
     """Greedy final-protocol episodes/s of one run (batched envs)."""
     env = EnvConfig()
     cfg = ReinforceConfig(episodes=1, checkpoints=2)
-    tr = PopulationTrainer([env], [cfg], [0])
+    tr = ReinforceTrainer([env], [cfg], [0])
     policy = StackGreedyPolicy(tr.stack)
     run_episodes(policy, [env], [0], FINAL_STREAM, 2)
     start = time.perf_counter()

@@ -10,15 +10,14 @@ import torch
 
 from mtsearch.algos import get_algorithm
 from mtsearch.algos.bandit import NEGATIVE_ARMS, POSITIVE_ARMS, bandit_config, run_bandit
-from mtsearch.algos.partial import partial_path
+from mtsearch.algos.partial import TrainingDiverged, partial_path
 from mtsearch.algos.reinforce import (
     CURVE_KEYS,
     DIAGNOSTIC_KEYS,
     READING_CHOICES,
-    PopulationTrainer,
     ReinforceConfig,
+    ReinforceTrainer,
     StackGreedyPolicy,
-    TrainingDiverged,
     centre_returns,
     episode_diagnostics,
     reinforce_loss,
@@ -35,7 +34,7 @@ LN3 = math.log(3.0)
 DEFAULT_POPULATION_SHA256 = "3a480fc042cef4903425c0af9bb206232348c50eb99f3d68d89df240e581c812"
 
 
-def _digest(tr: PopulationTrainer) -> str:
+def _digest(tr: ReinforceTrainer) -> str:
     h = hashlib.sha256()
     for key in CURVE_KEYS:
         if key != "wall_ms":
@@ -48,12 +47,12 @@ def _digest(tr: PopulationTrainer) -> str:
     return h.hexdigest()
 
 
-def _population(seeds=(3, 4), omega2s=(0.95, 0.8), **readings) -> PopulationTrainer:
+def _population(seeds=(3, 4), omega2s=(0.95, 0.8), **readings) -> ReinforceTrainer:
     cfgs = [
         ReinforceConfig(episodes=40, checkpoints=5, final_episodes=3, omega2=w, **readings)
         for w in omega2s
     ]
-    tr = PopulationTrainer([ENV] * len(cfgs), cfgs, list(seeds))
+    tr = ReinforceTrainer([ENV] * len(cfgs), cfgs, list(seeds))
     tr.train()
     return tr
 
@@ -188,7 +187,7 @@ def test_each_reading_trains_and_changes_the_numbers(readings, default_populatio
 
 
 def test_a_reading_runs_the_same_alone_or_in_a_mixed_population():
-    mixed = PopulationTrainer(
+    mixed = ReinforceTrainer(
         [ENV] * 2,
         [
             ReinforceConfig(episodes=6, checkpoints=2, final_episodes=2),
@@ -205,7 +204,7 @@ def test_a_reading_runs_the_same_alone_or_in_a_mixed_population():
         [5, 6],
     )
     mixed.train()
-    alone = PopulationTrainer([ENV], mixed.configs[1:], [6])
+    alone = ReinforceTrainer([ENV], mixed.configs[1:], [6])
     alone.train()
     for key in CURVE_KEYS + DIAGNOSTIC_KEYS:
         if key != "wall_ms":

@@ -11,8 +11,8 @@ from mtsearch.algos.optim import StackedRMSprop
 from mtsearch.algos.policy import PolicyStack
 from mtsearch.algos.reinforce import (
     PlainReinforceConfig,
-    PopulationTrainer,
     ReinforceConfig,
+    ReinforceTrainer,
     discounted_returns,
     mixed_log_prob,
     reinforce_loss,
@@ -117,7 +117,7 @@ def test_stacked_rmsprop_matches_torch_per_run():
 def test_easy_scenario_is_learned():
     """1 agent, 1 target 40 units straight ahead: greedy play must end up finding it."""
     cfg = ReinforceConfig(episodes=200, checkpoints=11, final_episodes=20, lr=1e-2)
-    tr = PopulationTrainer([EASY] * 3, [cfg] * 3, [0, 1, 2])
+    tr = ReinforceTrainer([EASY] * 3, [cfg] * 3, [0, 1, 2])
     tr.train()
     ckpt = np.array(tr.ckpt["targets_found"]).T  # [runs, checkpoints]
     assert (ckpt[:, 0] == 0).any(), "scenario too easy: an untrained policy already solves it"
@@ -217,7 +217,7 @@ def test_autograd_path_matches_hand_bptt_path():
     cfg = ReinforceConfig(episodes=3, checkpoints=2, final_episodes=1, lr=1e-2)
     grads = {}
     for fast in (True, False):
-        tr = PopulationTrainer([env] * 2, [cfg] * 2, [3, 4])
+        tr = ReinforceTrainer([env] * 2, [cfg] * 2, [3, 4])
         tr.fast = fast
         step, seen = tr.opt.step, []
 
@@ -226,7 +226,7 @@ def test_autograd_path_matches_hand_bptt_path():
             return step()
 
         tr.opt.step = record
-        tr._episode(0)
+        tr._train_batch(0)
         grads[fast] = seen[0]
     for name, g in grads[True].items():
         scale = g.abs().max().item()
