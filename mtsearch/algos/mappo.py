@@ -18,11 +18,8 @@ n_rollout_threads envs), all K·E envs in one numba BatchedSearchEnv, one torch 
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import time
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,35 +31,20 @@ from mtsearch import rng
 from mtsearch.algos.optim import StackedAdam
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
-    PartialStateError,
-    TrainingDiverged,
-    checkpoint_arrays,
-    checkpoint_columns,
-    load_partial,
-    partial_path,
-    save_partial,
 )
 from mtsearch.algos.policy import fill_inputs, input_dim
-from mtsearch.algos.population import check_device, single_thread
-from mtsearch.algos.registry import population_specs
+from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer
 from mtsearch.config_mixin import ConfigMixin
 from mtsearch.games import GAMES, make_env
 from mtsearch.protocol import (
-    CHECKPOINT_STREAM,
-    FINAL_STREAM,
     TRAIN_STREAM,
-    best_trajectory,
-    checkpoint_episodes,
     episode_summary,
-    run_episodes,
 )
-from mtsearch.runs import build_result
 from mtsearch.validation import check_choice, check_int, check_real, fail
 
 CURVE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms")
 # Learner diagnostics of each PPO batch, stored on each of the batch's episodes.
 DIAGNOSTIC_KEYS = ("policy_loss", "value_loss", "entropy", "actor_grad_norm", "critic_grad_norm")
-PARTIAL_TRAINER, PARTIAL_VERSION = "mappo-population", 1
 # Action draws of a training batch: a generator keyed (seed, SAMPLE_STREAM, batch), so the
 # draws need no state of their own to checkpoint.
 SAMPLE_STREAM = 3 << 20
@@ -371,65 +353,33 @@ def play_game(policy: MappoGreedyPolicy, game: str, runs: np.ndarray, n_episodes
 # Registry object and trainer ----------------------------------------------------------------
 
 
-class Mappo:
-    """The registry object of "mappo"."""
-
-    name = "mappo"
-    config_cls = MappoConfig
-
-    def population_key(self, spec) -> tuple:
-        """Runs train together when the env shapes and every MAPPO setting agree."""
-        cfg = MappoConfig.from_dict(dict(spec.algo_config))
-        env = spec.env
-        shape = (env.n_agents, env.n_targets, env.max_steps, env.n_actions)
-        settings = json.dumps(cfg.to_dict(), sort_keys=True)
-        return (self.name, shape if cfg.game == "search" else cfg.game, settings)
-
-    def train(
-        self,
-        specs,
-        device="cpu",
-        progress: Callable[[int], None] | None = None,
-        checkpoint_dir: str | os.PathLike[str] | None = None,
-        checkpoint_every: int = CHECKPOINT_EVERY,
-    ) -> Iterator:
-        """Train the specs (one population) and yield each run's RunResult when final.
-
-        With a checkpoint_dir the population's state is saved there every checkpoint_every
-        training episodes and once trained, and a call with the same specs resumes from it;
-        the caller removes it (`partial.discard_partial`) once the results are stored.
-        """
-        specs = population_specs(self, specs)
-        # One thread from the start: the orthogonal init's QR rounds by the thread count too.
-        with single_thread():
-            trainer = MappoTrainer(
-                specs, check_device(device), progress, checkpoint_dir, checkpoint_every
-            )
-            trainer.train()
-        for r in range(len(specs)):
-            with single_thread():
-                yield trainer.result(r)
-
-
-class MappoTrainer:
+class MappoTrainer(PopulationTrainer):
     """Trains one population of MAPPO runs (see the module docstring)."""
 
-    def __init__(self, specs, device, progress, checkpoint_dir, checkpoint_every) -> None:
+    PARTIAL_TRAINER, PARTIAL_VERSION = "mappo-population", 1
+    ONE_THREAD = True
+
+    def __init__(
+        self, specs, device, progress, checkpoint_dir=None, checkpoint_every=CHECKPOINT_EVERY
+    ) -> None:
         from mtsearch.env import BatchedSearchEnv
 
-        check_int("MappoTrainer", "checkpoint_every", checkpoint_every, 1)
-        self.specs, self.device, self.progress = specs, torch.device(device), progress
-        self.checkpoint_every = checkpoint_every
-        self.cfg = cfg = MappoConfig.from_dict(dict(specs[0].algo_config))
-        self.seeds = [s.seed for s in specs]
-        self.members = [s.key for s in specs]
-        self.partial = None
-        if checkpoint_dir is not None:
-            if len(set(self.members)) != len(self.members):
-                fail("mappo", "specs", [s.name for s in specs], "distinct runs to checkpoint")
-            self.partial = partial_path(checkpoint_dir, self.members)
-        self.k, e = len(specs), cfg.rollout_threads
-        self.search = cfg.game == "search"
+        cfg = MappoConfig.from_dict(dict(specs[0].algo_config))
+        super().__init__(
+            "mappo",
+            [s.key for s in specs],
+            [s.seed for s in specs],
+            [s.env for s in specs] if cfg.game == "search" else None,
+            episodes=cfg.episodes,
+            checkpoints=cfg.checkpoints,
+            final_episodes=cfg.final_episodes,
+            batch=cfg.rollout_threads,
+            progress=progress,
+            checkpoint_dir=checkpoint_dir,
+            checkpoint_every=checkpoint_every,
+        )
+        self.specs, self.device, self.cfg = specs, torch.device(device), cfg
+        e = cfg.rollout_threads
         if self.search:
             env0 = specs[0].env
             configs = [s.env for s in specs for _ in range(e)]
@@ -468,35 +418,9 @@ class MappoTrainer:
         self.curves = {
             key: np.zeros((self.k, cfg.episodes)) for key in self.curve_keys + DIAGNOSTIC_KEYS
         }
-        self.ckpt_at = checkpoint_episodes(cfg.episodes, cfg.checkpoints)
         self.ckpt = {key: [] for key in self.curve_keys + ("success",)}
-        self.wall_s = 0.0
 
     # Training loop ---------------------------------------------------------------------------
-
-    def train(self) -> None:
-        start = time.perf_counter()
-        cfg, e = self.cfg, self.cfg.rollout_threads
-        first, ckpt, before = self._resume()
-        if first and self.progress is not None:
-            self.progress(self.k * first)
-        for episode in range(first, cfg.episodes, e):
-            while ckpt < len(self.ckpt_at) and self.ckpt_at[ckpt] <= episode:
-                self._checkpoint(ckpt)
-                ckpt += 1
-            self._batch(episode)
-            done, every = episode + e, self.checkpoint_every
-            if done < cfg.episodes and done // every > episode // every:
-                self._save(done, ckpt, before + time.perf_counter() - start)
-            if self.progress is not None:
-                self.progress(self.k * e)
-        while ckpt < len(self.ckpt_at):
-            self._checkpoint(ckpt)
-            ckpt += 1
-        self.wall_s = before + time.perf_counter() - start
-        if first < cfg.episodes:
-            # Trained: a kill during the final protocol (results) then costs no training.
-            self._save(cfg.episodes, ckpt, self.wall_s)
 
     def _rollout(self, episode: int) -> dict[str, Any]:
         """Play one batch: E episodes per run, actions sampled from the actor."""
@@ -560,7 +484,7 @@ class MappoTrainer:
             "total": total,
         }
 
-    def _batch(self, episode: int) -> None:
+    def _train_batch(self, episode: int) -> None:
         t0 = time.perf_counter()
         cfg, k, e, n = self.cfg, self.k, self.cfg.rollout_threads, self.n
         b = self._rollout(episode)
@@ -609,7 +533,7 @@ class MappoTrainer:
             policy_loss = -masked_mean(surr, mask)
             entropy = masked_mean(-(logp_all.exp() * logp_all).sum(dim=-1), mask)
             (policy_loss - cfg.entropy_coef * entropy).sum().backward()
-            actor_norm = self._step(self.actor_opt, episode)
+            actor_norm = self.actor_opt.step()
             # Critic: clipped Huber loss on the ValueNorm-normalised returns.
             self.value_norm.update(ret, v_mask)
             target = self.value_norm.normalize(ret)
@@ -621,7 +545,7 @@ class MappoTrainer:
             )
             value_loss = masked_mean(loss, v_mask)
             (cfg.value_loss_coef * value_loss).sum().backward()
-            critic_norm = self._step(self.critic_opt, episode)
+            critic_norm = self.critic_opt.step()
             for key, val in zip(
                 DIAGNOSTIC_KEYS,
                 (policy_loss, value_loss, entropy, actor_norm, critic_norm),
@@ -644,74 +568,32 @@ class MappoTrainer:
         for key, val in stats.items():
             self.curves[key][:, cols] = val.cpu().numpy()[:, None]
 
-    def _step(self, opt: StackedAdam, episode: int) -> torch.Tensor:
-        try:
-            return opt.step()
-        except TrainingDiverged as err:
-            r = err.runs[0]
-            kept = f"; its last saved state is kept in {self.partial}" if self.partial else ""
-            raise TrainingDiverged(
-                err.runs,
-                f"run {self.members[r]} diverged in the batch from training episode {episode}: "
-                f"its gradient norm is not finite; no update applied{kept}",
-            ) from None
-
     # Protocols and results -------------------------------------------------------------------
 
-    def _evaluate(self, stream: int, n_episodes: int, runs: np.ndarray) -> dict:
+    def _policy(self, runs):
         policy = MappoGreedyPolicy(self.actor, self.n_act, self.cfg.matmul_precision)
+        runs = list(runs)
+        # run_episodes plays the policy's run 0 when it plays one run: make that runs[0].
+        return _OneRun(policy, runs[0]) if len(runs) == 1 else policy
+
+    def _evaluate(self, policy, stream: int, n_episodes: int, runs) -> dict:
         if not self.search:
-            return play_game(policy, self.cfg.game, runs, n_episodes)
-        configs = [self.specs[r].env for r in runs]
-        seeds = [self.seeds[r] for r in runs]
-        if len(runs) == 1:  # run_episodes then plays the policy's run 0: make that runs[0]
-            policy = _OneRun(policy, int(runs[0]))
-        return run_episodes(policy, configs, seeds, stream, n_episodes)
+            return play_game(policy, self.cfg.game, np.asarray(list(runs)), n_episodes)
+        return super()._evaluate(policy, stream, n_episodes, runs)
 
-    def _checkpoint(self, c: int) -> None:
-        res = self._evaluate(CHECKPOINT_STREAM + c, 1, np.arange(self.k))
-        for key in self.ckpt:
-            self.ckpt[key].append(res[key][:, 0])
-
-    def result(self, r: int):
-        """Run r's final protocol and its RunResult."""
-        start = time.perf_counter()
-        spec, cfg = self.specs[r], self.cfg
-        final = self._evaluate(FINAL_STREAM, cfg.final_episodes, np.array([r]))
-        final = {key: v[0] for key, v in final.items()}
-        trajectory: dict[str, Any] = {}
-        if self.search:
-            policy = _OneRun(
-                MappoGreedyPolicy(self.actor, self.n_act, self.cfg.matmul_precision), r
-            )
-            trajectory = best_trajectory(policy, spec.env, self.seeds[r], final)
-        checkpoints = {key: np.stack(v, axis=1)[r] for key, v in self.ckpt.items()}
-        checkpoints["episode"] = self.ckpt_at.copy()
+    def _weights(self, r: int) -> dict[str, np.ndarray]:
         weights = {f"actor.{n}": t.detach()[r].cpu().numpy() for n, t in self.actor.items()}
         weights.update({f"critic.{n}": t.detach()[r].cpu().numpy() for n, t in self.critic.items()})
-        # A population's training time is shared evenly between its runs.
-        wall = self.wall_s / self.k + (time.perf_counter() - start)
-        return build_result(
-            spec,
-            curves={key: v[r].copy() for key, v in self.curves.items()},
-            checkpoints=checkpoints,
-            final_episodes=final,
-            trajectory=trajectory,
-            weights=weights,
-            wall_time_s=wall,
-            episodes=cfg.episodes,
-            n_targets=spec.env.n_targets if self.search else 1,
-        )
+        return weights
 
     # Partial state ---------------------------------------------------------------------------
 
-    def _state(self, ckpt: int) -> dict[str, np.ndarray]:
-        """Everything that carries from one batch to the next, per run (leading axis K)."""
+    def _nets(self):
+        return (("actor", self.actor, self.actor_opt), ("critic", self.critic, self.critic_opt))
+
+    def _model_state(self) -> tuple[dict, dict[str, np.ndarray]]:
         state: dict[str, np.ndarray] = {}
-        for net, params, opt in (
-            ("actor", self.actor, self.actor_opt),
-            ("critic", self.critic, self.critic_opt),
-        ):
+        for net, params, opt in self._nets():
             for i, (name, p) in enumerate(params.items()):
                 state[f"{net}.{name}"] = p.detach().cpu().numpy()
                 state[f"{net}.adam_m.{name}"] = opt.m[i].cpu().numpy()
@@ -721,51 +603,13 @@ class MappoTrainer:
             state[f"value_norm.{name}"] = getattr(self.value_norm, name).cpu().numpy()
         if self.search:
             state["env.rng"] = self.env.get_rng_state().reshape(self.k, -1, 4)
-        for key, v in self.curves.items():
-            state[f"curve.{key}"] = v
-        done = {key: cols[:ckpt] for key, cols in self.ckpt.items()}
-        state.update(checkpoint_arrays(done, self.k, len(self.ckpt_at)))
-        return state
+        return {}, state
 
-    def _save(self, next_episode: int, ckpt: int, wall_s: float) -> None:
-        if self.partial is None:
-            return
-        meta = {"episode": next_episode, "checkpoints_done": ckpt, "wall_s": wall_s}
-        save_partial(
-            self.partial, PARTIAL_TRAINER, PARTIAL_VERSION, self.members, meta, self._state(ckpt)
-        )
-
-    def _resume(self) -> tuple[int, int, float]:
-        """(first training episode, checkpoints done, wall seconds so far) from the partial
-        file, its state restored; (0, 0, 0.0) without one."""
-        if self.partial is None:
-            return 0, 0, 0.0
-        loaded = load_partial(
-            self.partial, PARTIAL_TRAINER, PARTIAL_VERSION, self.members, self._state(0)
-        )
-        if loaded is None:
-            return 0, 0, 0.0
-        meta, state = loaded
-        first, ckpt, wall = meta.get("episode"), meta.get("checkpoints_done"), meta.get("wall_s")
-        episodes, e = self.cfg.episodes, self.cfg.rollout_threads
-        # Checkpoints due at or before the last batch's first episode were played before it.
-        due = (
-            np.searchsorted(self.ckpt_at, first - e, side="right") if isinstance(first, int) else -1
-        )
-        if not (
-            isinstance(first, int)
-            and 0 < first <= episodes
-            and first % e == 0
-            and ckpt == (len(self.ckpt_at) if first == episodes else due)
-            and isinstance(wall, float)
-            and len(set(state["actor.adam_t"].tolist())) == 1
-        ):
-            raise PartialStateError(f"{self.partial}: inconsistent progress fields {meta!r}")
+    def _restore_model(self, meta: dict, state: dict[str, np.ndarray]) -> None:
+        if len(set(state["actor.adam_t"].tolist())) != 1:
+            raise ValueError("inconsistent Adam step counts")
         with torch.no_grad():
-            for net, params, opt in (
-                ("actor", self.actor, self.actor_opt),
-                ("critic", self.critic, self.critic_opt),
-            ):
+            for net, params, opt in self._nets():
                 for i, (name, p) in enumerate(params.items()):
                     p.copy_(torch.from_numpy(state[f"{net}.{name}"]))
                     opt.m[i].copy_(torch.from_numpy(state[f"{net}.adam_m.{name}"]))
@@ -775,10 +619,6 @@ class MappoTrainer:
                 getattr(self.value_norm, name).copy_(torch.from_numpy(state[f"value_norm.{name}"]))
         if self.search:
             self.env.set_rng_state(state["env.rng"].reshape(-1, 4))
-        for key in self.curves:
-            self.curves[key][...] = state[f"curve.{key}"]
-        self.ckpt = checkpoint_columns(state, list(self.ckpt), ckpt)
-        return first, ckpt, wall
 
 
 class _OneRun:
@@ -794,4 +634,13 @@ class _OneRun:
         return self.policy.act(obs, active)
 
 
-ALGORITHM = Mappo()
+class Mappo(PopulationAlgorithm):
+    """The registry object of "mappo"."""
+
+    trainer_cls = MappoTrainer
+
+    def make_trainer(self, specs: list, device, progress, **resume) -> MappoTrainer:
+        return MappoTrainer(specs, device, progress, **resume)
+
+
+ALGORITHM = Mappo("mappo", MappoConfig)

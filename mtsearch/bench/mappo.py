@@ -34,10 +34,10 @@ def _batch_time(**config) -> tuple[float, float, float]:
     """(wall s, CPU s) per PPO batch of all SEEDS runs, and the rollout's share of the wall."""
     tr = _trainer(**config)
     e = tr.cfg.rollout_threads
-    tr._batch(0)
+    tr._train_batch(0)
     wall, cpu = time.perf_counter(), time.process_time()
     for b in range(1, BATCHES + 1):
-        tr._batch(b * e)
+        tr._train_batch(b * e)
     wall, cpu = (time.perf_counter() - wall) / BATCHES, (time.process_time() - cpu) / BATCHES
     start = time.perf_counter()
     tr._rollout((BATCHES + 1) * e)
