@@ -10,18 +10,18 @@ same distribution.
 
 from __future__ import annotations
 
-import json
 import math
-import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer, Progress
 from mtsearch.algos.registry import population_specs
 from mtsearch.config import EnvConfig
 from mtsearch.config_mixin import ConfigMixin
+from mtsearch.protocol import EPISODE_KEYS
 from mtsearch.validation import check_int
 
 
@@ -179,57 +179,67 @@ class SweepPolicy:
         return out
 
 
-class Heuristic:
+class HeuristicTrainer(PopulationTrainer):
+    """No training: the paper protocol's episodes stand for its checkpoints (and its curves),
+    then the final protocol, per run."""
+
+    def __init__(self, algo: Heuristic, specs: list, progress: Progress = None) -> None:
+        cfg = algo.config(specs[0])
+        super().__init__(
+            algo.name,
+            [s.key for s in specs],
+            [s.seed for s in specs],
+            [s.env for s in specs],
+            episodes=0,
+            checkpoints=cfg.checkpoints,
+            final_episodes=cfg.final_episodes,
+            ckpt_at=np.arange(cfg.checkpoints, dtype=np.int64),
+        )
+        self.make_policy, self.report = algo.make_policy, progress
+        self.ckpt = {key: [] for key in EPISODE_KEYS}
+        # One policy plays every checkpoint: its draws run on from one protocol episode to the
+        # next, as a fixed policy's would.
+        self.population_policy = self.make_policy(self.env_configs, self.seeds)
+
+    def _checkpoint_policy(self):
+        return self.population_policy
+
+    def _policy(self, runs):
+        runs = list(runs)
+        return self.make_policy([self.env_configs[r] for r in runs], [self.seeds[r] for r in runs])
+
+    def _run_curves(self, r: int) -> dict[str, np.ndarray]:
+        return {k: np.stack(v, axis=1)[r].copy() for k, v in self.ckpt.items() if k != "success"}
+
+    def _result_episodes(self) -> int:
+        return len(self.ckpt_at) + self.final_episodes
+
+    def _weights(self, r: int) -> dict[str, np.ndarray]:
+        return {}
+
+    def _result(self, r: int, spec, checkpoints: dict[str, np.ndarray]):
+        result = super()._result(r, spec, checkpoints)
+        if self.report is not None:
+            self.report(1)
+        return result
+
+
+class Heuristic(PopulationAlgorithm):
     """Registry object of "random" / "sweep" / "sweep-cover": a fixed policy's protocols."""
 
+    trainer_cls = HeuristicTrainer
+
     def __init__(self, name: str, make_policy: Callable[[list, list], Any]) -> None:
-        self.name = name
-        self.config_cls = HeuristicConfig
+        super().__init__(name, HeuristicConfig)
         self.make_policy = make_policy
 
-    def population_key(self, spec) -> tuple:
-        cfg = self.config_cls.from_dict(dict(spec.algo_config))
-        env = spec.env
-        return (self.name, env.n_agents, env.n_targets, env.max_steps, env.n_actions) + (
-            json.dumps(cfg.to_dict(), sort_keys=True),
-        )
-
-    def train(self, specs, device="cpu", progress: Callable[[int], None] | None = None) -> Iterator:
-        """No training: scores the paper and final protocols and yields each RunResult."""
-        from mtsearch.protocol import CHECKPOINT_STREAM, final_protocol, run_episodes
-        from mtsearch.runs import build_result
-
+    def train(self, specs, device="cpu", progress: Progress = None) -> Iterator:
+        """No training (and nothing to resume): scores the paper and final protocols and
+        yields each RunResult."""
         specs = population_specs(self, specs)
-        cfg = self.config_cls.from_dict(dict(specs[0].algo_config))
-        configs, seeds = [s.env for s in specs], [int(s.seed) for s in specs]
-        start = time.perf_counter()
-        policy = self.make_policy(configs, seeds)
-        ckpt_parts = [
-            run_episodes(policy, configs, seeds, CHECKPOINT_STREAM + c, 1)
-            for c in range(cfg.checkpoints)
-        ]
-        ckpt_all = {k: np.concatenate([p[k] for p in ckpt_parts], axis=1) for k in ckpt_parts[0]}
-        shared_s = (time.perf_counter() - start) / len(specs)
-        for r, spec in enumerate(specs):
-            t0 = time.perf_counter()
-            one = self.make_policy([spec.env], [seeds[r]])
-            final, trajectory = final_protocol(one, spec.env, seeds[r], cfg.final_episodes)
-            ckpt = {k: v[r] for k, v in ckpt_all.items()}
-            curves = {k: v.copy() for k, v in ckpt.items() if k != "success"}
-            ckpt["episode"] = np.arange(cfg.checkpoints, dtype=np.int64)
-            wall = shared_s + time.perf_counter() - t0
-            if progress is not None:
-                progress(1)
-            yield build_result(
-                spec,
-                curves=curves,
-                checkpoints=ckpt,
-                final_episodes=final,
-                trajectory=trajectory,
-                weights={},
-                wall_time_s=wall,
-                episodes=cfg.checkpoints + cfg.final_episodes,
-            )
+        trainer = HeuristicTrainer(self, specs, progress)
+        trainer.train()
+        yield from trainer.results(specs)
 
 
 RANDOM = Heuristic("random", lambda configs, seeds: RandomPolicy(configs, seeds))
