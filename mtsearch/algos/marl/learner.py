@@ -2,7 +2,8 @@
 
 K runs of one algorithm train in lockstep (the episode loop is mtsearch.algos.marl.trainer):
 one batched train step per collected episode. Runs share no parameters and their losses are
-summed, so each run gets its own gradients; grad clipping is per run.
+summed, so each run gets its own gradients; grad clipping is per run. Each train step leaves
+PyMARL's learner statistics per run in `last_stats`.
 """
 
 from __future__ import annotations
@@ -67,6 +68,7 @@ class QLearner:
         self.gamma = torch.tensor(list(gamma), dtype=torch.float32, device=self.device)
         self.gamma = self.gamma[:, None, None]
         self.last_target_update = 0
+        self.last_stats: dict[str, np.ndarray] = {}
         # Runs per train-step block (default: all K in one computation). Smaller blocks give
         # the same gradients with a smaller working set; make bench compares both.
         self.run_block = self.k if run_block is None else max(1, min(int(run_block), self.k))
@@ -102,37 +104,54 @@ class QLearner:
         next_actions, target_next = next_q(q[:, :, 1:], q_t[:, :, 1:], self.cfg.double_q)
         return AgentOut(q, hidden, q_t, hidden_t, chosen, next_actions, target_next)
 
-    def losses(self, batch: Batch, runs: slice = slice(None)) -> torch.Tensor:
-        """Per-run loss of one sampled batch ([K], or the block `runs` of a batch of those runs)."""
+    def losses(
+        self,
+        batch: Batch,
+        runs: slice = slice(None),
+        stats: dict[str, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """Per-run loss of one sampled batch ([K], or the block `runs` of a batch of those runs).
+
+        A `stats` dict receives the block's TD statistics (mixers.td_stats).
+        """
         out = self.agent_out(batch, runs)
         p = {n: v[runs] for n, v in self.params.items()}
         p_t = {n: v[runs] for n, v in self.target.items()}
-        return self.mixer.loss(p, p_t, batch, out, self.gamma[runs])
+        return self.mixer.loss(p, p_t, batch, out, self.gamma[runs], stats)
 
     def train_step(self, batch: Batch, episode: int) -> np.ndarray:
         """One RMSprop step on every run; returns the per-run loss. Copies targets on schedule."""
         self.optimiser.zero_grad(set_to_none=False)
-        parts = []
+        parts, blocks = [], []
         for start in range(0, self.k, self.run_block):
             runs = slice(start, start + self.run_block)
-            loss = self.losses(batch.select(runs), runs)
+            blocks.append({})
+            loss = self.losses(batch.select(runs), runs, blocks[-1])
             loss.sum().backward()  # gradients of disjoint runs land in disjoint slices
             parts.append(loss.detach())
         loss = torch.cat(parts)
-        self._clip_per_run()
+        grad_norm = self._clip_per_run()
         self.optimiser.step()
         if episode - self.last_target_update >= self.cfg.target_update_interval:
             self.update_targets()
             self.last_target_update = episode
+        stats = {"grad_norm": grad_norm}
+        stats.update({s: torch.cat([b[s] for b in blocks]) for s in blocks[0]})
+        self.last_stats = {s: v.cpu().numpy().astype(np.float64) for s, v in stats.items()}
         return loss.detach().cpu().numpy()
 
-    def _clip_per_run(self) -> None:
-        """torch's clip_grad_norm_ (coef = max/(norm + 1e-6), at most 1), for each run alone."""
+    def _clip_per_run(self) -> torch.Tensor:
+        """torch's clip_grad_norm_ (coef = max/(norm + 1e-6), at most 1), for each run alone.
+
+        Returns the per-run norm before clipping, [K], as clip_grad_norm_ does.
+        """
         grads = [p.grad for p in self.params.values()]
         sq = torch.stack([g.reshape(self.k, -1).pow(2).sum(1) for g in grads]).sum(0)
-        coef = (self.cfg.grad_norm_clip / (sq.sqrt() + 1e-6)).clamp(max=1.0)
+        norm = sq.sqrt()
+        coef = (self.cfg.grad_norm_clip / (norm + 1e-6)).clamp(max=1.0)
         for g in grads:
             g.mul_(coef.reshape(self.k, *([1] * (g.dim() - 1))))
+        return norm
 
     def run_weights(self, r: int) -> dict[str, np.ndarray]:
         return {n: p.detach()[r].cpu().numpy().copy() for n, p in self.params.items()}

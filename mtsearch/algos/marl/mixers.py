@@ -1,7 +1,8 @@
 """What differs between IQL, VDN, QMIX, QTRAN-base and MAVEN: the mixer and its loss.
 
 Every loss returns one value per run, [K]: runs share no parameters, so summing these before
-backward gives each run exactly the gradient it would get alone.
+backward gives each run exactly the gradient it would get alone. Given a `stats` dict, a loss
+also fills in PyMARL's learner statistics of its TD part (td_stats), outside the graph.
 """
 
 from __future__ import annotations
@@ -50,6 +51,21 @@ def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return (x * mask).sum(dims) / mask.sum(dims).clamp(min=1.0)
 
 
+def td_stats(
+    q_taken: torch.Tensor, y: torch.Tensor, mask: torch.Tensor, n_agents: int
+) -> dict[str, torch.Tensor]:
+    """PyMARL q_learner's logged statistics, per run [K]: q_taken, y, mask of equal shape.
+
+    As in PyMARL, the two means divide by mask elements × n_agents, whatever the mixer.
+    """
+    with torch.no_grad():
+        return {
+            "td_error_abs": masked_mean((q_taken - y).abs(), mask),
+            "q_taken_mean": masked_mean(q_taken, mask) / n_agents,
+            "target_mean": masked_mean(y, mask) / n_agents,
+        }
+
+
 def td_target(batch: Batch, next_value: torch.Tensor, gamma: torch.Tensor) -> torch.Tensor:
     """y = r + γ·(1 − terminated)·V(s'): a time-limit ending keeps its bootstrap."""
     r, done = batch.reward, batch.terminated
@@ -78,9 +94,11 @@ class NoMixer:
     def init_params(self, seeds: list[int], device) -> Params:
         return {}
 
-    def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma) -> torch.Tensor:
+    def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma, stats=None) -> torch.Tensor:
         y = td_target(batch, out.target_next, gamma).detach()
         mask = batch.mask[..., None].expand_as(y)
+        if stats is not None:
+            stats.update(td_stats(out.chosen, y, mask, self.n_agents))
         return masked_mean((out.chosen - y) ** 2, mask)
 
 
@@ -90,10 +108,12 @@ class VDNMixer(NoMixer):
     def mix(self, p, q: torch.Tensor, state: torch.Tensor, batch: Batch) -> torch.Tensor:
         return q.sum(-1)
 
-    def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma) -> torch.Tensor:
+    def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma, stats=None) -> torch.Tensor:
         q_tot = self.mix(p, out.chosen, batch.state[:, :, :-1], batch)
         target = self.mix(p_target, out.target_next, batch.state[:, :, 1:], batch)
         y = td_target(batch, target, gamma).detach()
+        if stats is not None:
+            stats.update(td_stats(q_tot, y, batch.mask, self.n_agents))
         return masked_mean((q_tot - y) ** 2, batch.mask)
 
 
@@ -163,7 +183,7 @@ class QTranBase:
         enc = _mlp(p, "ae", torch.cat([hidden, onehot], dim=-1), 2).sum(dim=-2)
         return _mlp(p, "Q", torch.cat([state, enc], dim=-1), 3).squeeze(-1)
 
-    def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma) -> torch.Tensor:
+    def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma, stats=None) -> torch.Tensor:
         s, s_next = batch.state[:, :, :-1], batch.state[:, :, 1:]
         h = out.hidden[:, :, :-1]
         joint_q = self.joint(p, s, h, batch.actions)
@@ -174,6 +194,8 @@ class QTranBase:
             target_q = self.joint(p_target, s_next, out.hidden_target[:, :, 1:], out.next_actions)
             greedy_joint_q = self.joint(p, s, h, greedy)
         y = td_target(batch, target_q, gamma)
+        if stats is not None:  # the TD part's joint Q is QTRAN's Q_tot
+            stats.update(td_stats(joint_q, y, batch.mask, self.n_agents))
         td = masked_mean((joint_q - y) ** 2, batch.mask)
         opt = max_q.sum(-1) - greedy_joint_q + v  # L_opt: Σ max Q_i + V = Q_jt(ū)
         nopt = (out.chosen.sum(-1) - joint_q.detach() + v).clamp(max=0.0)  # L_nopt: ≥ Q_jt(u)
@@ -208,8 +230,8 @@ class MavenMixer(QMixer):
         z = z[:, :, None, :].expand(*state.shape[:-1], self.noise_dim)
         return torch.cat([state, z], dim=-1)
 
-    def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma) -> torch.Tensor:
-        td = super().loss(p, p_target, batch, out, gamma)
+    def loss(self, p, p_target, batch: Batch, out: AgentOut, gamma, stats=None) -> torch.Tensor:
+        td = super().loss(p, p_target, batch, out, gamma, stats)
         soft = torch.softmax(out.q[:, :, :-1], dim=-1).flatten(-2)
         logits = _mlp(
             p, "discrim", torch.cat([soft, batch.state[:, :, :-1]], -1), len(self.discrim_sizes) - 1
