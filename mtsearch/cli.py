@@ -30,6 +30,7 @@ from mtsearch.config import START_MODES, TARGET_MODES, EnvConfig
 from mtsearch.runs import RunResult, RunSpec, RunStore, RunStoreError
 
 DEFAULT_ALGO = "reinforce-ap"
+RUNS_DIR = "results/runs"
 CHOICES = {"start": START_MODES, "target_mode": TARGET_MODES}
 CORE_FLAGS = ("algo", "env", "seeds", "runs_dir", "device", "workers", "scheduler")
 ENVS = ("search", "two-step", "matrix-qtran")
@@ -133,7 +134,7 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
     train.add_argument(
         "--seeds", default="0", help='seeds: "3", "0-4", "0,2,5" or a mix like "0-2,7"'
     )
-    train.add_argument("--runs-dir", default="results/runs", help="run store folder")
+    train.add_argument("--runs-dir", default=RUNS_DIR, help="run store folder")
     train.add_argument(
         "--device", type=_device, default="cpu", help="torch device: cpu, cuda or cuda:N"
     )
@@ -158,15 +159,34 @@ def build_parser(algo: str | None = None, with_reproduce: bool = False) -> argpa
 
     show = sub.add_parser(
         "show",
-        help="metrics table of a run file or of a folder of runs",
+        help="metrics table of a run file or of a folder of runs; --curves: one run's curves",
         formatter_class=HelpFormatter,
     )
-    show.add_argument("path", metavar="RUN_OR_DIR", help="a run's .json/.npz, or a run folder")
+    show.add_argument(
+        "path",
+        metavar="RUN_OR_DIR",
+        help="a run's .json/.npz, or a run folder; with --curves a run file, or a run key "
+        "(or a unique prefix of one) in --runs-dir",
+    )
     show.add_argument(
         "--format",
         choices=SHOW_FORMATS,
         default="table",
         help="table: grouped by algorithm, fits the terminal; csv, json: one record per run",
+    )
+    show.add_argument(
+        "--curves",
+        action="store_true",
+        help="plot the run's per-episode statistics into a PNG, from its live training log "
+        "while it trains, else from its stored run (default off)",
+    )
+    show.add_argument(
+        "--runs-dir",
+        default=None,
+        help=f"run store where --curves looks up a run key (default {RUNS_DIR})",
+    )
+    show.add_argument(
+        "--out", default=None, help="PNG that --curves writes (default KEY-curves.png here)"
     )
     show.set_defaults(run=_show, command_parser=show)
 
@@ -634,6 +654,11 @@ def _save(store: RunStore, result: RunResult, progress: Any) -> None:
 
 
 def _show(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    if args.curves:
+        return _show_curves(args)
+    for flag, value in (("--out", args.out), ("--runs-dir", args.runs_dir)):
+        if value is not None:
+            parser.error(f"argument {flag}: only with --curves")
     path = Path(args.path)
     try:
         if path.is_dir():
@@ -654,6 +679,41 @@ def _show(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         sys.stdout.write(format_csv(results))
     else:
         print(format_table(results, _terminal_width()))
+    return 0
+
+
+def _show_curves(args: argparse.Namespace) -> int:
+    """Plot one run's curves; every failure is one line naming the argument, exit 1."""
+
+    def error(text: str) -> int:
+        print(f"mtsearch show: error: {text}", file=sys.stderr)
+        return 1
+
+    try:
+        from mtsearch.algos.training_log import TrainingLogError
+        from mtsearch.experiments.curves import (
+            CurvesError,
+            panel_order,
+            plot_run_curves,
+            run_curves,
+        )
+    except ImportError as err:
+        return error(f"argument --curves: plotting is not available ({err})")
+    try:
+        curves = run_curves(args.path, args.runs_dir or RUNS_DIR)
+    except (CurvesError, TrainingLogError, RunStoreError) as err:
+        return error(f"argument RUN_OR_DIR: {err}")
+    episode = curves.columns["episode"]
+    if episode.size == 0:
+        return error(f"argument RUN_OR_DIR: {curves.source} has no episodes yet")
+    out = Path(args.out) if args.out else Path(f"{curves.key}-curves.png")
+    try:
+        plot_run_curves(curves, out)
+    except (OSError, ValueError) as err:
+        return error(f"argument --out: cannot write {out} ({err})")
+    print(f"wrote {out} ({curves.label}, from {curves.source})")
+    last = " ".join(f"{k}={curves.columns[k][-1]:.6g}" for k in panel_order(curves.columns))
+    print(f"episode {episode[-1]}: {last}")
     return 0
 
 
