@@ -183,7 +183,10 @@ def test_without_tensorboard_nothing_breaks_and_nothing_is_said(tmp_path, monkey
 def test_with_tensorboard_every_scalar_is_logged_per_member(tmp_path):
     pytest.importorskip("torch.utils.tensorboard")
     curves = _curves(6)
-    _train(tmp_path, curves, 0, 6, 4).close()
+    killed = {key: v.copy() for key, v in curves.items()}
+    killed["reward"][:, 2:] += 1e4  # what a killed run logged after its last checkpoint (2)
+    _train(tmp_path, killed, 0, 5, 4).close()
+    _train(tmp_path, curves, 2, 6, 3).close()  # the resumed run's events hide the killed ones
     for r, member in enumerate(MEMBERS):
         folder = tmp_path / "logs" / "tensorboard" / member
         assert any(folder.glob("events.out.tfevents.*"))
