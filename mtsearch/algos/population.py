@@ -32,6 +32,7 @@ from mtsearch.algos.partial import (
     save_partial,
 )
 from mtsearch.algos.registry import population_specs
+from mtsearch.algos.training_log import TrainingLog
 from mtsearch.protocol import (
     CHECKPOINT_STREAM,
     FINAL_STREAM,
@@ -109,7 +110,7 @@ class PopulationTrainer:
         self.search = self.env_configs is not None
         self.episodes, self.batch, self.final_episodes = episodes, batch, final_episodes
         self.progress, self.checkpoint_every = progress, checkpoint_every
-        self.partial = None
+        self.checkpoint_dir, self.partial = checkpoint_dir, None
         if checkpoint_dir is not None:
             if len(set(self.members)) != len(self.members):
                 fail(owner, "specs", self.members, "distinct runs to checkpoint")
@@ -200,6 +201,19 @@ class PopulationTrainer:
         first, ckpt, before = self._resume()
         if first and self.progress is not None:
             self.progress(self.k * first)
+        log = None
+        if self.checkpoint_dir is not None and first < self.episodes:
+            # Every per-episode curve, as it is trained: beside the partial state.
+            log = TrainingLog(self.checkpoint_dir, self.members, list(self.curves), first)
+        with log if log is not None else contextlib.nullcontext():
+            ckpt = self._episodes(first, ckpt, before, start, log)
+        self.wall_s = before + time.perf_counter() - start
+        if first < self.episodes:
+            # Trained: a kill during the final protocol (results) then costs no training.
+            self._save(self.episodes, ckpt, self.wall_s)
+
+    def _episodes(self, first: int, ckpt: int, before: float, start: float, log) -> int:
+        """Train from episode `first` to the end; returns the checkpoints done."""
         for episode in range(first, self.episodes, self.batch):
             while ckpt < len(self.ckpt_at) and self.ckpt_at[ckpt] <= episode:
                 self._checkpoint(ckpt)
@@ -208,6 +222,9 @@ class PopulationTrainer:
                 self._train_batch(episode)
             except TrainingDiverged as err:
                 raise self._diverged(err, episode) from None
+            if log is not None:
+                cols = slice(episode, episode + self.batch)
+                log.write(episode, {key: v[:, cols] for key, v in self.curves.items()})
             done, every = episode + self.batch, self.checkpoint_every
             if done < self.episodes and done // every > episode // every:
                 self._save(done, ckpt, before + time.perf_counter() - start)
@@ -216,10 +233,7 @@ class PopulationTrainer:
         while ckpt < len(self.ckpt_at):
             self._checkpoint(ckpt)
             ckpt += 1
-        self.wall_s = before + time.perf_counter() - start
-        if first < self.episodes:
-            # Trained: a kill during the final protocol (results) then costs no training.
-            self._save(self.episodes, ckpt, self.wall_s)
+        return ckpt
 
     def next_save(self, done: int) -> int:
         """Episodes trained at the save after the one at `done` (the final one at the end)."""

@@ -2,7 +2,8 @@
 
 Each hash covers every stored array and metric of the population's RunResults (timings
 aside) and was computed by the code before the trainers shared one base class: a change of
-one means that family's numbers changed.
+one means that family's numbers changed. Curves added after the pins (the Q learners'
+statistics, pinned in tests/marl/test_marl_stats.py) are left out.
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ PINNED = {
 }
 
 
+ADDED_CURVES = ("grad_norm", "td_error_abs", "q_taken_mean", "target_mean")
+
+
 def population_hash(algo: str) -> str:
     specs = [
         RunSpec(algo, ENV, CASES[algo], 3),
@@ -61,7 +65,7 @@ def population_hash(algo: str) -> str:
         for group in GROUPS:
             values = getattr(result, group)
             for key in sorted(values):
-                if key != "wall_ms":
+                if key != "wall_ms" and not (group == "curves" and _added(algo, key)):
                     digest.update(key.encode())
                     digest.update(np.ascontiguousarray(values[key]).tobytes())
         metrics = {
@@ -69,6 +73,10 @@ def population_hash(algo: str) -> str:
         }
         digest.update(json.dumps(metrics, sort_keys=True, default=float).encode())
     return digest.hexdigest()
+
+
+def _added(algo: str, key: str) -> bool:
+    return key in ADDED_CURVES and algo in ("qmix", "qtran", "maven", "iql")
 
 
 def test_every_case_is_pinned():

@@ -28,6 +28,7 @@ from mtsearch.validation import fail
 
 _SALT_ACT, _SALT_SAMPLE, _SALT_NOISE, _SALT_EVAL = 11, 12, 13, 14
 _RNGS = ("act", "sample", "noise")
+LEARNER_STATS = ("grad_norm", "td_error_abs", "q_taken_mean", "target_mean")
 
 
 def run_rng(seed: int, salt: int) -> np.random.Generator:
@@ -104,7 +105,8 @@ def _play_game(policy: QGreedyPolicy, game: str, k: int, n_episodes: int) -> dic
 class QTrainer(PopulationTrainer):
     """Trains one population of runs of a QAlgorithm and turns it into RunResults."""
 
-    PARTIAL_TRAINER, PARTIAL_VERSION = "q-population", 1
+    # 2: the learner statistics' curves.
+    PARTIAL_TRAINER, PARTIAL_VERSION = "q-population", 2
     BUFFERED = True
 
     def __init__(
@@ -175,7 +177,9 @@ class QTrainer(PopulationTrainer):
         self.ckpt = {key: [] for key in keys}
         zeros = np.zeros((self.k, cfg.episodes))
         self.curves = typed_episodes({key: zeros for key in keys if key != "success"})
-        self.curves["loss"] = np.full((self.k, cfg.episodes), np.nan)
+        # PyMARL's learner statistics, of the train step after each collected episode.
+        for key in ("loss",) + LEARNER_STATS:
+            self.curves[key] = np.full((self.k, cfg.episodes), np.nan)
         self.t_env = np.zeros(self.k)
 
     def _make_env(self, stream: int):
@@ -203,9 +207,10 @@ class QTrainer(PopulationTrainer):
         for j in range(e_run):
             if self.buffer.can_sample(cfg.batch_size):
                 batch = self.buffer.sample(self.rngs["sample"], cfg.batch_size)
-                self.curves["loss"][:, episode + j] = self.learner.train_step(
-                    batch, episode + j + 1
-                )
+                loss = self.learner.train_step(batch, episode + j + 1)
+                self.curves["loss"][:, episode + j] = loss
+                for key in LEARNER_STATS:
+                    self.curves[key][:, episode + j] = self.learner.last_stats[key]
 
     def _policy(self, runs) -> QGreedyPolicy:
         runs = list(runs)

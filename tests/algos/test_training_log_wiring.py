@@ -1,0 +1,76 @@
+"""Every trainer family writes its per-episode curves as it trains, on the shared base: a
+killed-and-resumed task gives the same results and the same log (timings aside) as an
+uninterrupted one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtsearch.algos import get_algorithm
+from mtsearch.algos.training_log import log_path, read_log
+from mtsearch.config import EnvConfig
+from mtsearch.runs import RunSpec
+from tests.resume_checks import Kill, assert_same_run, kill_after
+
+ENV = EnvConfig(n_agents=2, n_targets=2, max_steps=25)
+CASES = {
+    # algo → (config, checkpoint_every, progress reports before the kill)
+    "reinforce-ap": ({"episodes": 12, "checkpoints": 3, "final_episodes": 2, "lr": 3e-3}, 4, 7),
+    "qmix": (
+        {
+            "episodes": 12,
+            "buffer_size": 6,
+            "batch_size": 3,
+            "checkpoints": 3,
+            "final_episodes": 2,
+            "epsilon_anneal_time": 100,
+        },
+        4,
+        7,
+    ),
+    "mappo": (
+        {"episodes": 12, "rollout_threads": 2, "checkpoints": 3, "final_episodes": 2},
+        4,
+        4,
+    ),
+}
+
+
+def _specs(algo: str) -> list[RunSpec]:
+    cfg = CASES[algo][0]
+    return [RunSpec(algo, ENV, cfg, 3), RunSpec(algo, ENV.replace(start="centralized"), cfg, 4)]
+
+
+def _train(algo: str, folder, progress=None) -> dict:
+    every = CASES[algo][1]
+    results = get_algorithm(algo).train(
+        _specs(algo), progress=progress, checkpoint_dir=folder, checkpoint_every=every
+    )
+    return {r.spec: r for r in results}
+
+
+@pytest.mark.parametrize("algo", sorted(CASES))
+def test_resumed_task_has_the_same_results_and_log(tmp_path, algo):
+    straight = _train(algo, tmp_path / "straight")
+    with pytest.raises(Kill):
+        _train(algo, tmp_path / "killed", kill_after(CASES[algo][2]))
+    resumed = _train(algo, tmp_path / "killed")
+    episodes = CASES[algo][0]["episodes"]
+    for spec in _specs(algo):
+        assert_same_run(straight[spec], resumed[spec])
+        log = read_log(log_path(tmp_path / "straight", spec.key))
+        again = read_log(log_path(tmp_path / "killed", spec.key))
+        assert list(log) == list(again) == ["episode", *straight[spec].curves]
+        np.testing.assert_array_equal(log["episode"], np.arange(episodes))
+        for key, curve in straight[spec].curves.items():
+            # wall_ms is the one curve a resumed run measures again.
+            if key != "wall_ms":
+                np.testing.assert_array_equal(log[key], curve, err_msg=key)
+                np.testing.assert_array_equal(again[key], curve, err_msg=key)
+
+
+def test_no_log_without_a_checkpoint_dir(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    list(get_algorithm("reinforce-ap").train(_specs("reinforce-ap")))
+    assert not list(tmp_path.rglob("*.csv"))
