@@ -1,4 +1,5 @@
-"""The paper's own numbers (Tables 2-5) and claims, loaded and validated from results/paper.json.
+"""The paper's own numbers (Tables 2-5) and claims, loaded and validated from
+mtsearch/data/paper.json.
 
 That file is the only place paper numbers live; everything that compares against the paper
 reads them through `load_paper`.
@@ -9,11 +10,12 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_PATH = REPO_ROOT / "results" / "paper.json"
+# Package data, so an installed wheel has the paper's numbers without a checkout.
+DEFAULT_PATH = resources.files("mtsearch.data").joinpath("paper.json")
 
 VALUE_COLUMNS = ("succ", "avg_tgt", "avg_rew", "avg_time", "rate_tgt", "J_star")
 SELECTOR_FIELDS = ("algo", "start", "n_agents", "n_targets", "omega2")
@@ -27,7 +29,7 @@ Selector = dict[str, Any]
 
 
 class PaperDataError(ValueError):
-    """results/paper.json is malformed; the message names the file and the entry."""
+    """The paper data file is malformed; the message names the file and the entry."""
 
 
 @dataclass(frozen=True)
@@ -127,7 +129,7 @@ def selector_matches(selector: Selector, where: Selector) -> bool:
 
 
 def load_paper(path: str | Path | None = None) -> Paper:
-    """Load and validate the paper data file (default: results/paper.json of this repo)."""
+    """Load and validate the paper data file (default: mtsearch/data/paper.json, package data)."""
     path = Path(path) if path is not None else DEFAULT_PATH
     try:
         data = json.loads(path.read_text())

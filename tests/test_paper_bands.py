@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from mtsearch.checkout import REPO_ROOT
 from mtsearch.experiments.bands import (
     CANNOT_JUDGE,
     REPRODUCED,
@@ -22,7 +23,7 @@ from mtsearch.experiments.bands import (
     load_section_metrics,
 )
 from mtsearch.experiments.deviations import banded_checks
-from mtsearch.paper import REPO_ROOT, load_paper
+from mtsearch.paper import load_paper
 
 RESULTS = Path(os.environ.get("MTSEARCH_RESULTS_DIR") or REPO_ROOT / "results")
 PAPER = load_paper()

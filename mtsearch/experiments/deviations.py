@@ -17,6 +17,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from mtsearch.checkout import REPO_ROOT
 from mtsearch.experiments.bands import (
     NOT_REPRODUCED,
     REPRODUCED,
@@ -28,7 +29,7 @@ from mtsearch.experiments.bands import (
     value_checks,
 )
 from mtsearch.experiments.references import reference_check
-from mtsearch.paper import REPO_ROOT, Paper, load_paper
+from mtsearch.paper import Paper, load_paper
 
 
 def banded_checks(paper: Paper, results_dir: Path) -> list[Check]:

@@ -1,6 +1,6 @@
 """SPEC §5 experiment grids: the cells (one configuration, several seeds) of each paper section.
 
-A cell's `where` names it in the vocabulary of results/paper.json (algo, start, n_agents,
+A cell's `where` names it in the vocabulary of mtsearch/data/paper.json (algo, start, n_agents,
 n_targets, omega2), so a table row finds its cell by selector. Identical runs of different
 sections are the same RunSpec and are trained once (`profile_specs` deduplicates by key).
 """

@@ -17,6 +17,7 @@ from typing import Any, TextIO
 
 from jupyter_client import AsyncKernelManager
 
+from mtsearch.checkout import REPO_ROOT
 from mtsearch.experiments import readings_study, sensitivity
 from mtsearch.experiments.executor import (
     TrainingProgress,
@@ -43,7 +44,6 @@ from mtsearch.experiments.grids import (
 from mtsearch.experiments.readme import write_readme_results
 from mtsearch.experiments.report import summary_rows, write_report
 from mtsearch.experiments.section import default_results_dir
-from mtsearch.paper import REPO_ROOT
 from mtsearch.runs import RunStore
 
 NOTEBOOK_DIR = REPO_ROOT / "notebooks"

@@ -18,12 +18,13 @@ from typing import Any
 import numpy as np
 
 from mtsearch.algos.partial import partial_tasks
+from mtsearch.checkout import REPO_ROOT
 from mtsearch.experiments import bands, conciseness
 from mtsearch.experiments.executor import partial_dir, run_specs, task_episodes
 from mtsearch.experiments.grids import Cell, get_profile, of_algos, section_cells
 from mtsearch.experiments.references import reference_check
 from mtsearch.metrics import summarize_runs
-from mtsearch.paper import BANDED, REPO_ROOT, Claim, Paper, load_paper, selector_matches
+from mtsearch.paper import BANDED, Claim, Paper, load_paper, selector_matches
 from mtsearch.runs import RunResult, RunStore
 from mtsearch.version import code_version
 

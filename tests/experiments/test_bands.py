@@ -10,6 +10,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
+from mtsearch.checkout import REPO_ROOT
 from mtsearch.experiments import bands
 from mtsearch.experiments.bands import (
     CANNOT_JUDGE,
@@ -22,7 +23,7 @@ from mtsearch.experiments.bands import (
     load_deviations,
     make_lookup,
 )
-from mtsearch.paper import REPO_ROOT, load_paper
+from mtsearch.paper import load_paper
 
 PAPER = load_paper()
 

@@ -1,4 +1,4 @@
-"""results/paper.json: loader validation, the SPEC §3 J* check, claims on the paper's values."""
+"""mtsearch/data/paper.json: loader validation, SPEC §3's J* check, claims on the paper's values."""
 
 from __future__ import annotations
 

@@ -6,10 +6,10 @@ import json
 
 import pytest
 
+from mtsearch.checkout import REPO_ROOT
 from mtsearch.experiments import readme
 from mtsearch.experiments.readme import BEGIN, END, ReadmeError, replace_block
 from mtsearch.experiments.reproduce import _update_readme
-from mtsearch.paper import REPO_ROOT
 
 README = "# x\n\n## Results\n\n" + BEGIN + "\nold text\n" + END + "\n\nAfter the block.\n"
 

@@ -11,11 +11,11 @@ from exp_fakes import fake_result
 from PIL import Image
 
 from mtsearch.algos.partial import partial_path, save_partial
+from mtsearch.checkout import REPO_ROOT
 from mtsearch.experiments import conciseness, references
 from mtsearch.experiments.grids import QUICK, section_cells
 from mtsearch.experiments.report import build_report, write_report
 from mtsearch.experiments.section import run_section
-from mtsearch.paper import REPO_ROOT
 from mtsearch.runs import RunStore
 
 TIMINGS = {

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from mtsearch.paper import REPO_ROOT
+from mtsearch.checkout import REPO_ROOT
 
 
 def _reproduce(results_dir, *extra):
