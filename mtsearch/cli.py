@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from mtsearch.algos.partial import PartialStateError, TrainingDiverged
+from mtsearch.checkout import missing_checkout
 from mtsearch.config import START_MODES, TARGET_MODES, EnvConfig
 from mtsearch.runs import RunResult, RunSpec, RunStore, RunStoreError
 
@@ -90,6 +91,10 @@ def algorithm_names() -> tuple[str, ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["reproduce"] and (problem := missing_checkout("mtsearch reproduce")):
+        # Before parsing: its flags are not the problem, and a wheel has nothing to run.
+        print(f"mtsearch reproduce: error: {problem}", file=sys.stderr)
+        return 2
     parser = build_parser(_algo_in(argv), with_reproduce=argv[:1] == ["reproduce"])
     args, extra = parser.parse_known_args(argv)
     if args.command is None:
