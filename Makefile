@@ -10,10 +10,12 @@ ALGOS ?=
 
 .PHONY: test reproduce bench lab lint clean-venv
 
-$(STAMP): environment/requirements.txt environment/requirements-nodeps.txt
+# requirements-dev.txt includes requirements.txt; pyproject.toml for the editable install's metadata.
+$(STAMP): environment/requirements.txt environment/requirements-dev.txt \
+		environment/requirements-nodeps.txt pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; mtsearch needs Python 3.11 (set PYTHON=...)"; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet -r environment/requirements.txt
+	$(PY) -m pip install --quiet -r environment/requirements-dev.txt
 	$(PY) -m pip install --quiet --no-deps -r environment/requirements-nodeps.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
