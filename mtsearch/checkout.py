@@ -9,12 +9,12 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def missing_checkout(command: str) -> str | None:
-    """None when this package runs from a clone, else the one line saying `command` needs one."""
+    """None when this package runs from a clone, else the line saying `command` needs one."""
     # Installed, the package's parent is site-packages: no pyproject.toml, no notebooks/.
     if (REPO_ROOT / "pyproject.toml").is_file() and (REPO_ROOT / "notebooks").is_dir():
         return None
     return (
-        f"{command} needs a clone of the mtsearch repository (it runs notebooks/ and writes "
-        f"results/ there); this mtsearch is an installed package without them: clone the "
-        f"repository and run it from there (an installed package offers train and show)"
+        f"{command} needs a clone of the mtsearch repository, whose notebooks/ it runs and whose "
+        "results/ it writes; this mtsearch is an installed package (train and show work "
+        "without a clone)"
     )

@@ -91,7 +91,7 @@ def algorithm_names() -> tuple[str, ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["reproduce"] and (problem := missing_checkout("mtsearch reproduce")):
+    if argv[:1] == ["reproduce"] and (problem := missing_checkout("reproduce")):
         # Before parsing: its flags are not the problem, and a wheel has nothing to run.
         print(f"mtsearch reproduce: error: {problem}", file=sys.stderr)
         return 2
