@@ -34,10 +34,13 @@ def _sum_squares(params: list[torch.Tensor], dtype: torch.dtype) -> torch.Tensor
     return total
 
 
-def clip_coefficients(params: list[torch.Tensor], max_norm) -> tuple[torch.Tensor, torch.Tensor]:
+def clip_coefficients(
+    params: list[torch.Tensor], max_norm, norms: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(each run's norm before clipping [K], its clip coefficient [K]); with a non-finite norm
-    the gradients are dropped and TrainingDiverged names the runs."""
-    norms = run_grad_norms(params)
+    the gradients are dropped and TrainingDiverged names the runs. `norms` (default
+    `run_grad_norms`) lets a caller keep the summation order its stored runs were made with."""
+    norms = run_grad_norms(params) if norms is None else norms
     bad = ~torch.isfinite(norms)
     if bad.any():
         for p in params:

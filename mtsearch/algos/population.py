@@ -160,8 +160,9 @@ class PopulationTrainer:
         r = err.runs[0]
         last = ""
         if "grad_norm" in self.curves:
-            finite = self.curves["grad_norm"][r, :episode]
-            last = f" (last finite norm {finite[-1]:.3g})" if episode else " (first episode)"
+            norms = self.curves["grad_norm"][r, :episode]
+            finite = norms[np.isfinite(norms)]
+            last = f" (last finite norm {finite[-1]:.3g})" if finite.size else " (none before)"
         at = f"at training episode {episode}"
         if self.batch > 1:
             at = f"in the batch from training episode {episode}"

@@ -17,6 +17,7 @@ from mtsearch.algos.marl.agent import Params, RNNAgent
 from mtsearch.algos.marl.config import QConfig
 from mtsearch.algos.marl.controller import Controller
 from mtsearch.algos.marl.mixers import AgentOut, Batch
+from mtsearch.algos.optim import clip_coefficients, per_run
 
 
 def next_q(
@@ -141,16 +142,18 @@ class QLearner:
         return loss.detach().cpu().numpy()
 
     def _clip_per_run(self) -> torch.Tensor:
-        """torch's clip_grad_norm_ (coef = max/(norm + 1e-6), at most 1), for each run alone.
+        """The stacked trainers' one clipping path (mtsearch.algos.optim), in place, before
+        torch's RMSprop; returns the per-run norm before clipping, [K].
 
-        Returns the per-run norm before clipping, [K], as clip_grad_norm_ does.
+        The squares are summed parameter by parameter, then across parameters in one stacked
+        sum: the rounding every stored Q run was trained with (optim's running sum rounds
+        differently in the last bit).
         """
-        grads = [p.grad for p in self.params.values()]
-        sq = torch.stack([g.reshape(self.k, -1).pow(2).sum(1) for g in grads]).sum(0)
-        norm = sq.sqrt()
-        coef = (self.cfg.grad_norm_clip / (norm + 1e-6)).clamp(max=1.0)
-        for g in grads:
-            g.mul_(coef.reshape(self.k, *([1] * (g.dim() - 1))))
+        params = list(self.params.values())
+        sq = torch.stack([p.grad.reshape(self.k, -1).pow(2).sum(1) for p in params]).sum(0)
+        norm, coef = clip_coefficients(params, self.cfg.grad_norm_clip, sq.sqrt())
+        for p in params:
+            p.grad.mul_(per_run(coef, p))
         return norm
 
     def run_weights(self, r: int) -> dict[str, np.ndarray]:
