@@ -124,11 +124,14 @@ def partial_tasks(checkpoint_dir: str | os.PathLike[str]) -> list[PartialTask]:
 
 
 def discard_partial(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> None:
-    """Remove a task's partial files and buffer folder (once its results are safe elsewhere);
-    none is fine."""
+    """Remove a task's partial files, buffer folder and training logs (once its results,
+    curves included, are safe elsewhere); none is fine."""
+    from mtsearch.algos.training_log import discard_logs
+
     partial_path(checkpoint_dir, members).unlink(missing_ok=True)
     buffered_partial_path(checkpoint_dir, members).unlink(missing_ok=True)
     shutil.rmtree(buffer_dir(checkpoint_dir, members), ignore_errors=True)
+    discard_logs(checkpoint_dir, members)
 
 
 def save_partial(

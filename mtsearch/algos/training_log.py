@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import os
+import shutil
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -30,6 +31,17 @@ class TrainingLogError(ValueError):
 
 def log_path(checkpoint_dir: str | os.PathLike[str], member: str) -> Path:
     return Path(checkpoint_dir) / LOG_DIR / f"{member}.csv"
+
+
+def discard_logs(checkpoint_dir: str | os.PathLike[str], members: Sequence[str]) -> None:
+    """Remove these runs' CSVs and TensorBoard folders, and the log folders left empty."""
+    logs = Path(checkpoint_dir) / LOG_DIR
+    for member in members:
+        log_path(checkpoint_dir, member).unlink(missing_ok=True)
+        shutil.rmtree(logs / TENSORBOARD_DIR / member, ignore_errors=True)
+    for folder in (logs / TENSORBOARD_DIR, logs):
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
 
 
 @functools.cache
