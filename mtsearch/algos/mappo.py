@@ -28,6 +28,7 @@ import torch
 import torch.nn.functional as F
 
 from mtsearch import rng
+from mtsearch.algos.gru import gru_cell
 from mtsearch.algos.optim import StackedAdam
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
@@ -185,13 +186,8 @@ def base_features(p: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
 
 
 def gru_step(p: dict[str, torch.Tensor], gi: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-    """One GRU update (torch's gate order r, z, n) from input pre-activations gi [K, R, 3H]."""
-    gh = torch.baddbmm(p["gru.b_hh"], h, p["gru.w_hh"])
-    hd = h.shape[-1]
-    rz = torch.sigmoid(gi[..., : 2 * hd] + gh[..., : 2 * hd])
-    r, z = rz[..., :hd], rz[..., hd:]
-    n = torch.tanh(gi[..., 2 * hd :] + r * gh[..., 2 * hd :])
-    return n + z * (h - n)
+    """The actor's GRU step from input pre-activations gi [K, R, 3H]."""
+    return gru_cell(gi, h, p["gru.w_hh"], p["gru.b_hh"])
 
 
 def actor_step(p, x: torch.Tensor, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

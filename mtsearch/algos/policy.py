@@ -18,6 +18,8 @@ import torch
 from numba import njit
 from torch import nn
 
+from mtsearch.algos.gru import gru_cell, gru_sequence
+
 
 def input_dim(obs_dim: int, n_agents: int, n_actions: int) -> int:
     return obs_dim + n_agents + n_actions
@@ -151,13 +153,8 @@ class PolicyStack:
         return torch.baddbmm(p["b_ih"], z, p["w_ih"])
 
     def recur(self, gi: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-        """One GRUCell update (torch's gate order r, z, n) from input pre-activations gi."""
-        gh = torch.baddbmm(self.params["b_hh"], h, self.params["w_hh"])
-        hd = self.hidden
-        rz = torch.sigmoid(gi[..., : 2 * hd] + gh[..., : 2 * hd])
-        r, z = rz[..., :hd], rz[..., hd:]
-        n = torch.tanh(gi[..., 2 * hd :] + r * gh[..., 2 * hd :])
-        return n + z * (h - n)
+        """One GRUCell update from input pre-activations gi."""
+        return gru_cell(gi, h, self.params["w_hh"], self.params["b_hh"])
 
     def logits(self, h: torch.Tensor) -> torch.Tensor:
         return torch.baddbmm(self.params["b_head"], h, self.params["w_head"])
@@ -169,16 +166,13 @@ class PolicyStack:
 
     def sequence(self, xs: torch.Tensor) -> torch.Tensor:
         """Logits [K, T, R, A] of whole episodes xs [K, T, R, I] from a zero hidden state,
-        with autograd (the reference that `accumulate_grads` is tested against)."""
+        differentiable through the shared GRU op (the update off the CPU, and the reference
+        that `accumulate_grads` is tested against)."""
+        p = self.params
         k, t, r, i = xs.shape
-        gi = self.embed(xs.reshape(k, t * r, i)).reshape(k, t, r, -1)
-        h = self.initial_hidden(r)
-        hs = []
-        # unbind: indexing gi[:, s] would make each step's backward zero-fill all of gi.
-        for g in gi.unbind(1):
-            h = self.recur(g, h)
-            hs.append(h)
-        hs = torch.stack(hs, dim=1)
+        a = torch.relu(torch.baddbmm(p["b_fc"], xs.reshape(k, t * r, i), p["w_fc"]))
+        weights = (p["w_ih"], p["b_ih"], p["w_hh"], p["b_hh"])
+        hs, _ = gru_sequence(a.reshape(k, t, r, -1), weights)
         return self.logits(hs.reshape(k, t * r, -1)).reshape(k, t, r, -1)
 
     def rollout_probs(

@@ -3,9 +3,8 @@
 import pytest
 import torch
 
-from mtsearch.algos.marl import gru
-from mtsearch.algos.marl.agent import gru_cell
-from mtsearch.algos.marl.gru import GRUSequence, gru_sequence
+from mtsearch.algos import gru
+from mtsearch.algos.gru import GRUSequence, gru_cell, gru_sequence
 
 
 def _inputs(k, t, rows, hd, dtype, seed=0):
@@ -21,11 +20,10 @@ def _inputs(k, t, rows, hd, dtype, seed=0):
 
 
 def _stepwise(a, w_ih, b_ih, w_hh, b_hh):
-    p = {"rnn_h.w": w_hh, "rnn_h.b": b_hh}
     gi = torch.baddbmm(b_ih, a.flatten(1, 2), w_ih).reshape(*a.shape[:-1], -1)
     h, hs = a.new_zeros(a.shape[0], a.shape[2], w_hh.shape[1]), []
     for gi_t in gi.unbind(1):
-        h = gru_cell(p, gi_t, h)
+        h = gru_cell(gi_t, h, w_hh, b_hh)
         hs.append(h)
     return torch.stack(hs, dim=1)
 

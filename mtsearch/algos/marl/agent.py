@@ -11,7 +11,7 @@ import math
 
 import torch
 
-from mtsearch.algos.marl.gru import gru_sequence
+from mtsearch.algos.gru import gru_cell, gru_sequence
 
 Params = dict[str, torch.Tensor]
 
@@ -52,14 +52,9 @@ def linear(p: Params, name: str, x: torch.Tensor) -> torch.Tensor:
     return y.reshape(*shape[:-1], w.shape[-1])
 
 
-def gru_cell(p: Params, gi: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-    """torch.nn.GRUCell with the input projection gi = x·W_ih + b_ih precomputed; gates r, z, n."""
-    hd = h.shape[-1]
-    gh = torch.baddbmm(p["rnn_h.b"], h, p["rnn_h.w"])
-    rz = torch.sigmoid(gi[..., : 2 * hd] + gh[..., : 2 * hd])
-    r, z = rz[..., :hd], rz[..., hd:]
-    n = torch.tanh(gi[..., 2 * hd :] + r * gh[..., 2 * hd :])
-    return n + z * (h - n)
+def agent_cell(p: Params, gi: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """The agent's GRU step from the input projection gi = x·W_ih + b_ih."""
+    return gru_cell(gi, h, p["rnn_h.w"], p["rnn_h.b"])
 
 
 class RNNAgent:
@@ -105,7 +100,7 @@ class RNNAgent:
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """One step: x [K, R, in], h [K, R, H] → q [K, R, A], new h."""
         gi = linear(p, "rnn_in", torch.relu(linear(p, "fc1", x)))
-        h = gru_cell(p, gi, h)
+        h = agent_cell(p, gi, h)
         return self._out(p, h, head_w), h
 
     def sequence(

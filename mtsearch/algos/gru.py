@@ -1,4 +1,5 @@
-"""The agent's GRU over whole episodes as one autograd op (torch.nn.GRUCell's equations).
+"""The agents' GRU: one cell step (`gru_cell`, for acting) and whole episodes as one autograd
+op (`gru_sequence`, for learning), both torch.nn.GRUCell's equations; every trainer uses these.
 
 Recording the cell step by step leaves ~20 tiny autograd nodes per step, so the forward runs
 all T steps without a graph and the backward is the hand-written BPTT. The op starts from the
@@ -20,6 +21,17 @@ from torch.autograd.function import once_differentiable
 _CHUNK_ROWS = 2048
 
 Weights = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
+
+
+def gru_cell(gi: torch.Tensor, h: torch.Tensor, w_hh: torch.Tensor, b_hh: torch.Tensor):
+    """One update of stacked hidden states h [K, R, H] from the input pre-activations
+    gi = x·W_ih + b_ih [K, R, 3H] (torch's gate order r, z, n)."""
+    hd = h.shape[-1]
+    gh = torch.baddbmm(b_hh, h, w_hh)
+    rz = torch.sigmoid(gi[..., : 2 * hd] + gh[..., : 2 * hd])
+    r, z = rz[..., :hd], rz[..., hd:]
+    n = torch.tanh(gi[..., 2 * hd :] + r * gh[..., 2 * hd :])
+    return n + z * (h - n)
 
 
 def _chunks(t_len: int, rows: int) -> list[tuple[int, int]]:
