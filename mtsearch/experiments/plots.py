@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -21,9 +20,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 
 from mtsearch.experiments import conciseness  # noqa: E402
 from mtsearch.experiments.grids import HEURISTICS  # noqa: E402
-
-if TYPE_CHECKING:
-    from mtsearch.experiments.section import CellResult, SectionResult
+from mtsearch.experiments.section_types import CellResult, SectionResult  # noqa: E402
 
 AGENT_COLORS = ("tab:green", "tab:red", "tab:purple", "tab:blue", "tab:brown")
 CURVE_KEYS = (

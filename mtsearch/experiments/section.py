@@ -11,7 +11,6 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,12 @@ from mtsearch.experiments import bands, conciseness
 from mtsearch.experiments.executor import partial_dir, run_specs, task_episodes
 from mtsearch.experiments.grids import Cell, get_profile, of_algos, section_cells
 from mtsearch.experiments.references import reference_check
+from mtsearch.experiments.section_types import (
+    CellResult,
+    SectionResult,
+    cell_records,
+    check_record,
+)
 from mtsearch.metrics import summarize_runs
 from mtsearch.paper import BANDED, Claim, Paper, load_paper, selector_matches
 from mtsearch.runs import RunResult, RunStore
@@ -37,81 +42,10 @@ def default_results_dir(profile: str) -> Path:
     return REPO_ROOT / "results" if profile == "paper" else REPO_ROOT / "results" / "quick"
 
 
-@dataclass
-class CellResult:
-    cell: Cell
-    runs: list[RunResult]
-    stats: dict[str, dict[str, dict[str, Any]]]  # protocol -> metric -> summarize_runs entry
-
-    def best_run(self) -> RunResult:
-        """The run with the best final protocol: succ, then avg_tgt, then avg_rew."""
-
-        def score(r: RunResult) -> tuple:
-            m = r.metrics.get("final", {})
-            return tuple(_num(m.get(k)) for k in ("succ", "avg_tgt", "avg_rew"))
-
-        return max(self.runs, key=score)
-
-
-@dataclass
-class SectionResult:
-    section: str
-    profile: str
-    results_dir: Path
-    cells: list[CellResult]
-    paper: Paper
-    checks: list[bands.Check]
-    figures: dict[str, Path] = field(default_factory=dict)
-    train_s: float = 0.0
-    not_run: list[str] = field(default_factory=list)  # ids of cells with runs not yet stored
-    training: dict[str, list[dict[str, Any]]] = field(default_factory=dict)  # training_progress
-
-    def cell(self, selector: dict[str, Any]) -> CellResult:
-        hits = [c for c in self.cells if selector_matches(selector, c.cell.where)]
-        if len(hits) != 1:
-            raise KeyError(f"{len(hits)} cells of {self.section} match {selector}")
-        return hits[0]
-
-    def lookup(self, protocol: str = "paper") -> bands.Lookup:
-        return bands.make_lookup({self.section: cell_records(self.cells)}, protocol)
-
-    @property
-    def out_dir(self) -> Path:
-        return self.results_dir / self.section
-
-    def markdown(self) -> str:
-        """The section's tables and claims, as REPORT.md shows them."""
-        from mtsearch.experiments.tables import section_markdown
-
-        checks = [check_record(c) for c in self.checks]
-        cells = cell_records(self.cells)
-        return section_markdown(
-            self.section, cells, checks, self.paper, self.not_run, self.training
-        )
-
-
-def _num(v: Any) -> float:
-    return -math.inf if v is None or not math.isfinite(float(v)) else float(v)
-
-
 def summarize_cell(runs: Sequence[RunResult]) -> dict[str, dict[str, Any]]:
     """Every protocol's statistics, and the recorded trajectories' (conciseness.GROUP)."""
     stats = {p: summarize_runs(list(runs), p) for p in PROTOCOL_NAMES}
     return {**stats, conciseness.GROUP: conciseness.trajectory_stats(runs)}
-
-
-def cell_records(cells: Sequence[CellResult]) -> list[dict[str, Any]]:
-    return [
-        {
-            "id": c.cell.id,
-            "where": c.cell.where,
-            "seeds": list(c.cell.seeds),
-            "runs": [s.name for s in c.cell.specs],
-            "reference": c.cell.reference,
-            **c.stats,
-        }
-        for c in cells
-    ]
 
 
 def training_progress(store: RunStore, cells: Sequence[Cell]) -> dict[str, list[dict[str, Any]]]:
@@ -275,18 +209,6 @@ def write_json(path: Path, body: Any) -> Path:
     tmp.write_text(json.dumps(_jsonable(body), indent=1, sort_keys=True) + "\n")
     tmp.replace(path)
     return path
-
-
-def check_record(c: bands.Check) -> dict[str, Any]:
-    return {
-        "id": c.id,
-        "kind": c.kind,
-        "verdict": c.verdict,
-        "paper": c.paper,
-        "ours": c.ours,
-        "ci": c.ci,
-        "detail": c.detail,
-    }
 
 
 def _jsonable(v: Any) -> Any:

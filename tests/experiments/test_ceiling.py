@@ -8,7 +8,8 @@ from exp_fakes import fake_result
 
 from mtsearch.experiments import bands, ceiling
 from mtsearch.experiments.grids import QUICK, section_cells
-from mtsearch.experiments.section import CellResult, cell_records, summarize_cell
+from mtsearch.experiments.section import summarize_cell
+from mtsearch.experiments.section_types import CellResult, cell_records
 from mtsearch.metrics import bootstrap_ci
 from mtsearch.runs import RunStore
 
