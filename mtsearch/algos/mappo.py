@@ -34,7 +34,7 @@ from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
 )
 from mtsearch.algos.policy import fill_inputs, input_dim
-from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer
+from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer, spec_runs
 from mtsearch.config_mixin import ConfigMixin
 from mtsearch.games import GAMES, make_env
 from mtsearch.protocol import (
@@ -363,12 +363,7 @@ class MappoTrainer(PopulationTrainer):
         cfg = MappoConfig.from_dict(dict(specs[0].algo_config))
         super().__init__(
             "mappo",
-            [s.key for s in specs],
-            [s.seed for s in specs],
-            [s.env for s in specs] if cfg.game == "search" else None,
-            episodes=cfg.episodes,
-            checkpoints=cfg.checkpoints,
-            final_episodes=cfg.final_episodes,
+            **spec_runs(specs, cfg),
             batch=cfg.rollout_threads,
             progress=progress,
             checkpoint_dir=checkpoint_dir,

@@ -69,6 +69,20 @@ def single_thread() -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+def spec_runs(specs: Sequence[Any], cfg: Any) -> dict[str, Any]:
+    """The base's run fields for specs sharing one algorithm config `cfg` (episodes,
+    checkpoints, final_episodes; a `game` other than "search" plays a published game)."""
+    search = getattr(cfg, "game", "search") == "search"
+    return {
+        "members": [s.key for s in specs],
+        "seeds": [s.seed for s in specs],
+        "env_configs": [s.env for s in specs] if search else None,
+        "episodes": cfg.episodes,
+        "checkpoints": cfg.checkpoints,
+        "final_episodes": cfg.final_episodes,
+    }
+
+
 class PopulationTrainer:
     """Trains K runs together and turns each into a RunResult (see the module docstring).
 

@@ -21,7 +21,7 @@ from mtsearch.algos.marl.config import QConfig
 from mtsearch.algos.marl.controller import env_gamma, epsilon_at
 from mtsearch.algos.marl.learner import QLearner
 from mtsearch.algos.partial import CHECKPOINT_EVERY, buffer_dir
-from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer
+from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer, spec_runs
 from mtsearch.protocol import EPISODE_KEYS, TRAIN_STREAM
 from mtsearch.runs import typed_episodes
 from mtsearch.validation import fail
@@ -124,12 +124,7 @@ class QTrainer(PopulationTrainer):
         self.game = cfg.game
         super().__init__(
             algo.name,
-            [s.key for s in specs],
-            [s.seed for s in specs],
-            [s.env for s in specs] if self.game == "search" else None,
-            episodes=cfg.episodes,
-            checkpoints=cfg.checkpoints,
-            final_episodes=cfg.final_episodes,
+            **spec_runs(specs, cfg),
             batch=cfg.envs_per_run,
             progress=progress,
             checkpoint_dir=checkpoint_dir,
