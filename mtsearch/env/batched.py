@@ -11,6 +11,7 @@ import numpy as np
 from mtsearch.config import EnvConfig
 from mtsearch.env import kernels as K
 from mtsearch.env.generator import MODE_CODES, base_layout, start_layout
+from mtsearch.env.types import EnvRecord, EnvState, EnvTables, Scratch
 from mtsearch.rng import new_streams
 
 _OWNER = "BatchedSearchEnv"
@@ -167,77 +168,62 @@ class BatchedSearchEnv:
         self.streams = tuple(streams)
         n, m = self.n_agents, self.n_targets
 
-        # One parameter row per distinct config; env b reads row _pidx[b].
+        # One parameter row per distinct config; env b reads row pidx[b].
         rows: dict[EnvConfig, int] = {}
-        self._pidx = np.array([rows.setdefault(c, len(rows)) for c in configs], dtype=np.int64)
-        self._params = np.ascontiguousarray(np.stack([param_row(c) for c in rows]))
-        # (Δφ, cos Δφ, sin Δφ) per action, with math's cos/sin as the reference uses.
-        self._yaw = np.array(
-            [[(a, math.cos(a), math.sin(a)) for a in c.yaw_actions] for c in rows],
-            dtype=np.float64,
+        pidx = np.array([rows.setdefault(c, len(rows)) for c in configs], dtype=np.int64)
+        params = np.ascontiguousarray(np.stack([param_row(c) for c in rows]))
+        self._tables = EnvTables(
+            params=params,
+            pidx=pidx,
+            # (Δφ, cos Δφ, sin Δφ) per action, with math's cos/sin as the reference uses.
+            yaw=np.array(
+                [[(a, math.cos(a), math.sin(a)) for a in c.yaw_actions] for c in rows],
+                dtype=np.float64,
+            ),
+            envp=np.ascontiguousarray(params[pidx][:, K.ENV_COLUMNS].T),
+            start=np.ascontiguousarray(np.stack([start_layout(c) for c in configs])),
+            base=np.ascontiguousarray(
+                np.stack([base_layout(c, s) for c, s in zip(configs, seeds, strict=True)])
+            ),
+            t_max=self.max_steps,
+            n_actions=self.n_actions,
+            rules=bool(params[:, [K.P_ONCE, K.P_REFLECT]].any()),
         )
-        self._start = np.ascontiguousarray(np.stack([start_layout(c) for c in configs]))
-        self._base = np.ascontiguousarray(
-            np.stack([base_layout(c, s) for c, s in zip(configs, seeds, strict=True)])
+        m_pad = int(K.live_padded(m))
+        self._state = EnvState(
+            agents=np.zeros((K.N_PLANES, n, n_batch)),
+            target_pos=np.zeros((n_batch, m, 2)),
+            found=np.zeros((n_batch, m), dtype=np.bool_),
+            found_step=np.full((n_batch, m), -1, dtype=np.int64),
+            t=np.zeros(n_batch, dtype=np.int64),
+            done=np.zeros(n_batch, dtype=np.bool_),
+            terminated=np.zeros(n_batch, dtype=np.bool_),
+            truncated=np.zeros(n_batch, dtype=np.bool_),
+            sensor=np.zeros((n_batch, n)),
+            odor=np.zeros((n_batch, n)),
+            live=np.zeros((n_batch, m), dtype=np.int64),
+            live_xy=np.zeros((n_batch, 2, m_pad)),
+            n_live=np.zeros(n_batch, dtype=np.int64),
+            rings=np.zeros((n_batch, n), dtype=np.int64),
+            rng=new_streams(seeds, streams),
         )
-        self._rng = new_streams(seeds, streams)
-
+        self._scratch = Scratch(
+            push=np.zeros((n_batch, n, 2)),
+            yawed=np.zeros((3, n, n_batch)),
+            moved=np.zeros((K.N_MOVED, n_batch)),
+        )
+        # The kernels' handle on the three records: one argument that numba types fast.
+        self._record = EnvRecord(self._tables, self._state, self._scratch)
         # Agent state with the batch innermost (kernels.py); agent_pos, heading and contact
         # view into it.
-        self._agents = np.zeros((K.N_PLANES, n, n_batch))
-        self._agent_pos = self._agents[K.A_X : K.A_Y + 1].transpose(2, 1, 0)
-        self._heading = self._agents[K.A_PHI].T
-        self._contact = self._agents[K.A_CONTACT].T
-        self._envp = np.ascontiguousarray(self._params[self._pidx][:, K.ENV_COLUMNS].T)
-        self._target_pos = np.zeros((n_batch, m, 2))
-        self._found = np.zeros((n_batch, m), dtype=np.bool_)
-        self._found_step = np.full((n_batch, m), -1, dtype=np.int64)
-        self._t = np.zeros(n_batch, dtype=np.int64)
-        self._done = np.zeros(n_batch, dtype=np.bool_)
-        self._terminated = np.zeros(n_batch, dtype=np.bool_)
-        self._truncated = np.zeros(n_batch, dtype=np.bool_)
-        self._sensor = np.zeros((n_batch, n))
-        self._odor = np.zeros((n_batch, n))
-        # The live lists of kernels.py (unfound targets) and the kernels' scratch rows.
-        m_pad = int(K.live_padded(m))
-        self._live = np.zeros((n_batch, m), dtype=np.int64)
-        self._live_xy = np.zeros((n_batch, 2, m_pad))
-        self._n_live = np.zeros(n_batch, dtype=np.int64)
-        self._rings = np.zeros((n_batch, n), dtype=np.int64)
-        self._push = np.zeros((n_batch, n, 2))
-        self._yawed = np.zeros((3, n, n_batch))  # each agent's (Δφ, cos Δφ, sin Δφ)
-        self._moved = np.zeros((K.N_MOVED, n_batch))
+        agents = self._state.agents
+        self._agent_pos = agents[K.A_X : K.A_Y + 1].transpose(2, 1, 0)
+        self._heading = agents[K.A_PHI].T
+        self._contact = agents[K.A_CONTACT].T
         self._obs_shape = (n_batch, n, K.observation_dim(n))
         self._all = np.ones(n_batch, dtype=np.bool_)
         self._started = False
-        # The step kernels' arguments between the actions and the outputs: buffers that are
-        # only ever updated in place, so the tuple is built once.
-        self._state = (
-            self._params,
-            self._pidx,
-            self._yaw,
-            self.max_steps,
-            bool(self._params[:, [K.P_ONCE, K.P_REFLECT]].any()),
-            self._rng,
-            self._envp,
-            self._agents,
-            self._found,
-            self._found_step,
-            self._t,
-            self._done,
-            self._terminated,
-            self._truncated,
-            self._sensor,
-            self._odor,
-            self._live,
-            self._live_xy,
-            self._n_live,
-            self._rings,
-            self._push,
-            self._yawed,
-            self._moved,
-        )
-        self._scratch: tuple[np.ndarray, ...] | None = None  # step_into's unused outputs
+        self._unused: tuple[np.ndarray, ...] | None = None  # step_into's unused outputs
 
     @staticmethod
     def _configs(config: Any, num_envs: Any) -> list[EnvConfig]:
@@ -285,28 +271,7 @@ class BatchedSearchEnv:
             mask = np.ascontiguousarray(arr)
             if not self._started and not mask.all():
                 raise _bad("reset.mask", mask, "all true (or None) on the first reset")
-        K.reset_kernel(
-            mask,
-            self._params,
-            self._pidx,
-            self._start,
-            self._base,
-            self._rng,
-            self._agents,
-            self._target_pos,
-            self._found,
-            self._found_step,
-            self._t,
-            self._done,
-            self._terminated,
-            self._truncated,
-            self._sensor,
-            self._odor,
-            self._live,
-            self._live_xy,
-            self._n_live,
-            self._rings,
-        )
+        K.reset_kernel(self._record, mask)
         self._started = True
         return self.observe()
 
@@ -322,7 +287,7 @@ class BatchedSearchEnv:
         odor = np.empty((self.num_envs, self.n_agents))
         self._step(actions, obs, reward, comps, sensor, odor)
         info = {"reward_components": RewardComponents(comps), "sensor": sensor, "odor": odor}
-        return obs, reward, self._terminated.copy(), self._truncated.copy(), info
+        return obs, reward, self._state.terminated.copy(), self._state.truncated.copy(), info
 
     def step_into(self, actions: Any, obs: np.ndarray, reward: np.ndarray) -> None:
         """step() for a training loop: obs [B, N, D] and reward [B] (float64, C-contiguous)
@@ -331,21 +296,22 @@ class BatchedSearchEnv:
             raise _bad("step_into.obs", obs, f"a C-contiguous float64 array {self._obs_shape}")
         if reward.shape != (self.num_envs,) or reward.dtype != np.float64:
             raise _bad("step_into.reward", reward, f"a float64 array ({self.num_envs},)")
-        if self._scratch is None:
+        if self._unused is None:
             b, n = self.num_envs, self.n_agents
-            self._scratch = (np.empty((b, K.N_COMPONENTS)), np.empty((b, n)), np.empty((b, n)))
-        self._step(actions, obs, reward, *self._scratch)
+            self._unused = (np.empty((b, K.N_COMPONENTS)), np.empty((b, n)), np.empty((b, n)))
+        self._step(actions, obs, reward, *self._unused)
 
     def _step(self, actions, obs, reward, comps, sensor, odor) -> None:
         """The one kernel call of step() and step_into(), into the given output arrays."""
         if not self._started:
             raise RuntimeError(f"{_OWNER}.step called before reset()")
         acts = self._check_actions(actions)
-        args = (acts, *self._state, reward, comps, obs, sensor, odor)
         if self.threads > 1:
-            valid = K.step_kernel_parallel(self.threads, self.n_actions, *args)
+            valid = K.step_kernel_parallel(
+                self._record, self.threads, acts, reward, comps, obs, sensor, odor
+            )
         else:
-            valid = K.step_checked(self.n_actions, *args)
+            valid = K.step_checked(self._record, acts, reward, comps, obs, sensor, odor)
         if not valid:
             raise self._bad_actions(actions)
 
@@ -366,47 +332,27 @@ class BatchedSearchEnv:
     def state(self) -> np.ndarray:
         """Global state [B, S] (SPEC §1): agents' poses, targets' (x, y, found), t / T_max."""
         out = np.empty((self.num_envs, self.state_dim))
-        K.state_kernel(
-            self._params,
-            self._pidx,
-            self.max_steps,
-            self._agents,
-            self._target_pos,
-            self._found,
-            self._t,
-            out,
-        )
+        K.state_kernel(self._record, out)
         return out
 
     def observe(self) -> np.ndarray:
         """The current observations [B, N, D]."""
         obs = np.empty(self._obs_shape)
-        K.observe_kernel(
-            self._envp,
-            self.max_steps,
-            self.n_targets,
-            self._agents,
-            self._n_live,
-            self._t,
-            self._sensor,
-            self._odor,
-            obs,
-            self._sensor,
-            self._odor,
-        )
+        K.observe_into(self._record, obs)
         return obs
 
     def get_rng_state(self) -> np.ndarray:
         """The envs' RNG states [B, 4] (uint64): with the seeds they fix every later episode
         from a reset on, so a trainer saves them to resume between episodes."""
-        return self._rng.copy()
+        return self._state.rng.copy()
 
     def set_rng_state(self, state: Any) -> None:
         """Restore states from get_rng_state (of an env with the same configs and seeds)."""
+        rng = self._state.rng
         arr = np.asarray(state)
-        if arr.shape != self._rng.shape or arr.dtype != np.uint64:
-            raise _bad("set_rng_state.state", state, f"a uint64 array of shape {self._rng.shape}")
-        self._rng[...] = arr
+        if arr.shape != rng.shape or arr.dtype != np.uint64:
+            raise _bad("set_rng_state.state", state, f"a uint64 array of shape {rng.shape}")
+        rng[...] = arr
 
     def set_state(
         self,
@@ -454,39 +400,30 @@ class BatchedSearchEnv:
         if heading is not None:
             self._heading[...] = heading
         if target_pos is not None:
-            self._target_pos[...] = target_pos
+            self._state.target_pos[...] = target_pos
+        s = self._state
         if t is not None:
-            self._t[...] = t
+            s.t[...] = t
         if found is not None:
             # After t: targets newly found get the new time as their found step.
-            newly = found & ~self._found
-            self._found_step[newly] = np.broadcast_to(self._t[:, None], (b, m))[newly]
-            self._found_step[~found] = -1
-            self._found[...] = found
+            newly = found & ~s.found
+            s.found_step[newly] = np.broadcast_to(s.t[:, None], (b, m))[newly]
+            s.found_step[~found] = -1
+            s.found[...] = found
         if contact is not None:
             self._contact[...] = contact
-        self._sensor[...] = 0.0
-        self._terminated[...] = self._found.all(axis=1)
-        self._truncated[...] = False
-        self._done[...] = self._terminated
-        K.refresh_kernel(
-            self._params,
-            self._pidx,
-            self._agents,
-            self._target_pos,
-            self._found,
-            self._live,
-            self._live_xy,
-            self._n_live,
-            self._rings,
-            self._odor,
-        )
+        s.sensor[...] = 0.0
+        s.terminated[...] = s.found.all(axis=1)
+        s.truncated[...] = False
+        s.done[...] = s.terminated
+        K.refresh_kernel(self._record)
         return self.observe()
 
     def _points(self, name: str, value: Any, count: int) -> np.ndarray:
         arr = self._array(name, value, (self.num_envs, count, 2), np.float64)
-        w = self._params[self._pidx, K.P_WIDTH, None]
-        h = self._params[self._pidx, K.P_HEIGHT, None]
+        params, pidx = self._tables.params, self._tables.pidx
+        w = params[pidx, K.P_WIDTH, None]
+        h = params[pidx, K.P_HEIGHT, None]
         inside = (arr[..., 0] >= 0) & (arr[..., 0] <= w) & (arr[..., 1] >= 0) & (arr[..., 1] <= h)
         if not inside.all():
             out = int(np.flatnonzero(~inside.all(axis=1))[0])
@@ -508,6 +445,11 @@ class BatchedSearchEnv:
         return np.ascontiguousarray(arr, dtype=dtype)
 
     # Read-only views -------------------------------------------------------------------------
+    @property
+    def _params(self) -> np.ndarray:
+        """The parameter rows, one per distinct config (kernels.py columns P_*)."""
+        return self._tables.params
+
     @staticmethod
     def _view(arr: np.ndarray) -> np.ndarray:
         v = arr.view()
@@ -530,36 +472,36 @@ class BatchedSearchEnv:
 
     @property
     def target_pos(self) -> np.ndarray:
-        return self._view(self._target_pos)
+        return self._view(self._state.target_pos)
 
     @property
     def found(self) -> np.ndarray:
-        return self._view(self._found)
+        return self._view(self._state.found)
 
     @property
     def found_step(self) -> np.ndarray:
-        return self._view(self._found_step)
+        return self._view(self._state.found_step)
 
     @property
     def t(self) -> np.ndarray:
-        return self._view(self._t)
+        return self._view(self._state.t)
 
     @property
     def done(self) -> np.ndarray:
-        return self._view(self._done)
+        return self._view(self._state.done)
 
     @property
     def terminated(self) -> np.ndarray:
-        return self._view(self._terminated)
+        return self._view(self._state.terminated)
 
     @property
     def truncated(self) -> np.ndarray:
-        return self._view(self._truncated)
+        return self._view(self._state.truncated)
 
     @property
     def sensor(self) -> np.ndarray:
-        return self._view(self._sensor)
+        return self._view(self._state.sensor)
 
     @property
     def odor(self) -> np.ndarray:
-        return self._view(self._odor)
+        return self._view(self._state.odor)

@@ -17,6 +17,10 @@ in contact with the boundary, kept by the rule "once" of SPEC §2.1 S6), so the 
 unit-stride across envs and vectorizes; the per-env constants it reads are gathered once into
 envp[E_*, b] for the same reason. The public agent_pos [B, N, 2] and heading [B, N] are views
 into it, and the contact flags [B, N] are read from it.
+
+The arrays travel as the records of types.py: EnvTables (what the configs fix), EnvState,
+Scratch and StepOut (a step's outputs); the kernels Python calls take one EnvRecord, the
+handle on the first three.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import math
 from numba import njit, prange, uint64
 
 from mtsearch.env.generator import episode_targets
+from mtsearch.env.types import EnvState, EnvTables, Scratch, StepOut
 from mtsearch.rng import uniform
 
 # Columns of the per-env parameter matrix params[B, N_PARAMS].
@@ -117,7 +122,7 @@ def state_dim(n_agents: int, n_targets: int) -> int:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _scan(b, p, params, agents, live_xy, n_live, rings):
+def _scan(b, p, params, state):
     """Where the live targets of env b lie for each agent, as bit sets rings[b, i].
 
     Bit r (r = 0..4) is set when a live target is at ring index r of Eq. 5 (0: within the
@@ -125,8 +130,9 @@ def _scan(b, p, params, agents, live_xy, n_live, rings):
     R_v. Branch-free, so the loop over targets vectorizes: most targets are far from every
     agent and then cost no branch. Padding slots repeat a live target: no bit changes.
     """
+    agents, live_xy, rings = state.agents, state.live_xy, state.rings
     n_agents = agents.shape[1]
-    n = live_padded(n_live[b])
+    n = live_padded(state.n_live[b])
     edge0 = params[p, P_EDGE2]
     edge1 = params[p, P_EDGE2 + 1]
     edge2 = params[p, P_EDGE2 + 2]
@@ -147,11 +153,12 @@ def _scan(b, p, params, agents, live_xy, n_live, rings):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _odor(b, p, params, rings, odor):
+def _odor(b, p, params, state):
     """Each agent's odor from its ring bits (SPEC §1 step 6), looked up in the config's table
     (param_row: the max ring value over live targets, 0 if none); returns the sum over agents.
     A lookup, as the bits vary from agent to agent and step to step: selecting the max among
     the rings present costs a chain of dependent compares per agent."""
+    rings, odor = state.rings, state.odor
     total = 0.0
     for i in range(rings.shape[1]):
         smelled = params[p, P_ODOR_TABLE + (rings[b, i] & (RING_SETS - 1))]
@@ -176,8 +183,9 @@ def _pad(b, live_xy, n):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _relist(b, target_pos, found, live, live_xy, n_live):
+def _relist(b, state):
     """Rebuild the live list of env b from its found flags."""
+    target_pos, found, live, live_xy = state.target_pos, state.found, state.live, state.live_xy
     n = 0
     for j in range(found.shape[1]):
         if not found[b, j]:
@@ -185,7 +193,7 @@ def _relist(b, target_pos, found, live, live_xy, n_live):
             live_xy[b, 0, n] = target_pos[b, j, 0]
             live_xy[b, 1, n] = target_pos[b, j, 1]
             n += 1
-    n_live[b] = n
+    state.n_live[b] = n
     _pad(b, live_xy, n)
 
 
@@ -227,91 +235,76 @@ def reflect(phi, flip_x, flip_y):
 
 
 @njit(cache=True, error_model="numpy")
-def reset_kernel(
-    mask,
-    params,
-    pidx,
-    start_pos,
-    base_layout,
-    rng,
-    agents,
-    target_pos,
-    found,
-    found_step,
-    t,
-    done,
-    terminated,
-    truncated,
-    sensor,
-    odor,
-    live,
-    live_xy,
-    n_live,
-    rings,
-):
+def reset_kernel(env, mask):
     """Start a new episode in every env b with mask[b]; the others are left untouched."""
+    tables, s = env.tables, env.state
+    params = tables.params
+    agents = s.agents
     n_agents, n_batch = agents.shape[1], agents.shape[2]
-    n_targets = found.shape[1]
+    n_targets = s.found.shape[1]
     for b in range(n_batch):
-        p = pidx[b]
+        p = tables.pidx[b]
         if not mask[b]:
             continue
         h0 = params[p, P_HEADING0]
         for i in range(n_agents):
-            agents[A_X, i, b] = start_pos[b, i, 0]
-            agents[A_Y, i, b] = start_pos[b, i, 1]
+            agents[A_X, i, b] = tables.start[b, i, 0]
+            agents[A_Y, i, b] = tables.start[b, i, 1]
             agents[A_PHI, i, b] = h0
             agents[A_COS, i, b] = math.cos(h0)
             agents[A_SIN, i, b] = math.sin(h0)
             agents[A_CONTACT, i, b] = 0.0
-            sensor[b, i] = 0.0
+            s.sensor[b, i] = 0.0
         episode_targets(
-            rng[b],
+            s.rng[b],
             int(params[p, P_MODE]),
             params[p, P_DETER] != 0.0,
             params[p, P_JITTER],
             params[p, P_MIX],
             params[p, P_WIDTH],
             params[p, P_HEIGHT],
-            base_layout[b],
-            target_pos[b],
+            tables.base[b],
+            s.target_pos[b],
         )
         for j in range(n_targets):
-            found[b, j] = False
-            found_step[b, j] = -1
-        t[b] = 0
-        done[b] = False
-        terminated[b] = False
-        truncated[b] = False
-        _relist(b, target_pos, found, live, live_xy, n_live)
-        _scan(b, p, params, agents, live_xy, n_live, rings)
-        _odor(b, p, params, rings, odor)
+            s.found[b, j] = False
+            s.found_step[b, j] = -1
+        s.t[b] = 0
+        s.done[b] = False
+        s.terminated[b] = False
+        s.truncated[b] = False
+        _relist(b, s)
+        _scan(b, p, params, s)
+        _odor(b, p, params, s)
 
 
 @njit(cache=True, error_model="numpy")
-def refresh_kernel(params, pidx, agents, target_pos, found, live, live_xy, n_live, rings, odor):
+def refresh_kernel(env):
     """Headings' cos/sin, live lists and odor of all envs from the state (after set_state)."""
+    tables, s = env.tables, env.state
+    agents = s.agents
     n_agents, n_batch = agents.shape[1], agents.shape[2]
     for b in range(n_batch):
-        p = pidx[b]
+        p = tables.pidx[b]
         for i in range(n_agents):
             agents[A_COS, i, b] = math.cos(agents[A_PHI, i, b])
             agents[A_SIN, i, b] = math.sin(agents[A_PHI, i, b])
-        _relist(b, target_pos, found, live, live_xy, n_live)
-        _scan(b, p, params, agents, live_xy, n_live, rings)
-        _odor(b, p, params, rings, odor)
+        _relist(b, s)
+        _scan(b, p, tables.params, s)
+        _odor(b, p, tables.params, s)
 
 
 # Not inlined into step_kernel: on its own the pass keeps its pointers in registers.
 @njit(cache=True, error_model="numpy")
-def observe_kernel(
-    envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs, sensor_out, odor_out
-):
+def observe_kernel(tables, state, obs, sensor_out, odor_out):
     """Observations [B, N, D] of all envs (SPEC §1 layout), a function of the state alone, and
     copies of sensor and odor into sensor_out and odor_out (one load each for both: the stores
     may alias them for the compiler, so a second loop would load again; observe() passes
     sensor and odor themselves)."""
+    envp, t_max = tables.envp, tables.t_max
+    agents, n_live, t, sensor, odor = state.agents, state.n_live, state.t, state.sensor, state.odor
     n_agents = agents.shape[1]
+    n_targets = state.found.shape[1]
     # Unsigned column offsets: a signed one costs a negative-index check on every store.
     tail = uint64(2 * n_agents + 2)  # sensor, odor, found fraction, time
     for b in range(obs.shape[0]):
@@ -341,6 +334,13 @@ def observe_kernel(
             obs[b, i, tail + uint64(3)] = tt
             sensor_out[b, i] = sensed
             odor_out[b, i] = smelled
+
+
+@njit(cache=True, error_model="numpy")
+def observe_into(env, obs):
+    """observe_kernel from Python: the current observations of every env into obs."""
+    s = env.state
+    observe_kernel(env.tables, s, obs, s.sensor, s.odor)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -499,47 +499,15 @@ def _avoid(b, p, params, envp, agents, push):
 
 
 @njit(cache=True, error_model="numpy")
-def step_kernel(
-    actions,
-    params,
-    pidx,
-    yaw,
-    t_max,
-    rules,
-    rng,
-    envp,
-    agents,
-    found,
-    found_step,
-    t,
-    done,
-    terminated,
-    truncated,
-    sensor,
-    odor,
-    live,
-    live_xy,
-    n_live,
-    rings,
-    push,
-    yawed,
-    moved,
-    reward,
-    components,
-    obs,
-    sensor_out,
-    odor_out,
-):
-    """One step of every env (SPEC §1 steps 1-8), writing the fresh outputs reward [B],
-    components [B, C], obs [B, N, D], sensor_out and odor_out [B, N] of every env; finished
-    envs get zero reward and are left unchanged.
-
-    yaw[p, a] = (Δφ, cos Δφ, sin Δφ) of action a in config row p; rules: some env has a
-    boundary rule other than "clip" (SPEC §2.1 S6); push, yawed [3, N, B] and moved [N_MOVED, B]
-    are scratch.
-    """
+def step_kernel(actions, tables, state, scratch, out):
+    """One step of every env (SPEC §1 steps 1-8), writing the fresh outputs of every env into
+    out (StepOut); finished envs get zero reward and are left unchanged."""
+    params, pidx, envp, t_max = tables.params, tables.pidx, tables.envp, tables.t_max
+    s = state
+    agents, rng, rings, sensor = s.agents, s.rng, s.rings, s.sensor
+    live, live_xy, n_live = s.live, s.live_xy, s.n_live
+    push, yawed, moved = scratch.push, scratch.yawed, scratch.moved
     n_agents, n_batch = agents.shape[1], agents.shape[2]
-    n_targets = found.shape[1]
     # Each agent's yaw row, looked up first: a load at a data-dependent index inside the move
     # loop would keep it from vectorizing. Unsigned indices skip the negative-index checks
     # (step_checked has checked the actions; pidx is built non-negative).
@@ -547,24 +515,24 @@ def step_kernel(
         for b in range(n_batch):
             a = uint64(actions[b, i])
             p = uint64(pidx[b])
-            yawed[0, i, b] = yaw[p, a, 0]
-            yawed[1, i, b] = yaw[p, a, 1]
-            yawed[2, i, b] = yaw[p, a, 2]
+            yawed[0, i, b] = tables.yaw[p, a, 0]
+            yawed[1, i, b] = tables.yaw[p, a, 1]
+            yawed[2, i, b] = tables.yaw[p, a, 2]
     # 1-2. Turn, move, clip to the area, every env at once; a clipped move costs r_p (once per
     # contact under "once").
-    if rules:
-        _move_rules(done, envp, yawed, agents, moved)
+    if tables.rules:
+        _move_rules(s.done, envp, yawed, agents, moved)
     else:
-        _move(done, envp, yawed, agents, moved)
+        _move(s.done, envp, yawed, agents, moved)
 
     # Steps 3-8 env by env in one pass: with the move out of it, one pass measured faster than
     # two (with the move in it too, the loop body ran ~40 % slower; register pressure).
     for b in range(n_batch):
         p = pidx[b]
-        if done[b]:
-            reward[b] = 0.0
+        if s.done[b]:
+            out.reward[b] = 0.0
             for c in range(N_COMPONENTS):
-                components[b, c] = 0.0
+                out.components[b, c] = 0.0
             continue
 
         # 3-4. Collision penalty and avoidance push, both from the positions after the move.
@@ -579,8 +547,8 @@ def step_kernel(
 
         # 5. Detection on the final positions: draws only for live targets within R_v of some
         # agent, in increasing target order; a target is found once however many agents see it.
-        _scan(b, p, params, agents, live_xy, n_live, rings)
-        step = t[b] + 1
+        _scan(b, p, params, s)
+        step = s.t[b] + 1
         det_r2 = params[p, P_DET_R2]
         p_d = params[p, P_PD]
         n = n_live[b]
@@ -604,8 +572,8 @@ def step_kernel(
                         hit = True
             if hit:
                 j = live[b, k]
-                found[b, j] = True
-                found_step[b, j] = step
+                s.found[b, j] = True
+                s.found_step[b, j] = step
                 live[b, k] = -1  # dropped from the list below
                 n_new += 1
         p_f = params[p, P_PF]
@@ -624,11 +592,11 @@ def step_kernel(
                     kept += 1
             n_live[b] = kept
             _pad(b, live_xy, kept)
-            _scan(b, p, params, agents, live_xy, n_live, rings)
-        odor_sum = _odor(b, p, params, rings, odor)
+            _scan(b, p, params, s)
+        odor_sum = _odor(b, p, params, s)
 
         # 7-8. Team reward (Eq. 7) and episode end.
-        t[b] = step
+        s.t[b] = step
         all_found = n_live[b] == 0
         movement = params[p, P_RM] * n_agents
         find = 0.0
@@ -638,185 +606,108 @@ def step_kernel(
             if all_found:
                 all_bonus = params[p, P_R2]
         presence = 0.0
-        terminated[b] = all_found
-        truncated[b] = (not all_found) and step >= t_max
+        s.terminated[b] = all_found
+        s.truncated[b] = (not all_found) and step >= t_max
         if all_found or step >= t_max:
-            done[b] = True
+            s.done[b] = True
             presence = -params[p, P_RHO] * step / t_max  # ρ·R_p, R_p = -t/T_max
-        components[b, 0] = movement
-        components[b, 1] = odor_sum
-        components[b, 2] = find
-        components[b, 3] = all_bonus
-        components[b, 4] = boundary
-        components[b, 5] = collision
-        components[b, 6] = presence
-        reward[b] = movement + odor_sum + find + all_bonus + boundary + collision + presence
+        out.components[b, 0] = movement
+        out.components[b, 1] = odor_sum
+        out.components[b, 2] = find
+        out.components[b, 3] = all_bonus
+        out.components[b, 4] = boundary
+        out.components[b, 5] = collision
+        out.components[b, 6] = presence
+        out.reward[b] = movement + odor_sum + find + all_bonus + boundary + collision + presence
 
     # One pass writes the fresh outputs of every env, finished or not.
-    observe_kernel(
-        envp, t_max, n_targets, agents, n_live, t, sensor, odor, obs, sensor_out, odor_out
-    )
+    observe_kernel(tables, state, out.obs, out.sensor, out.odor)
 
 
 @njit(cache=True, error_model="numpy")
-def step_checked(
-    n_actions,
-    actions,
-    params,
-    pidx,
-    yaw,
-    t_max,
-    rules,
-    rng,
-    envp,
-    agents,
-    found,
-    found_step,
-    t,
-    done,
-    terminated,
-    truncated,
-    sensor,
-    odor,
-    live,
-    live_xy,
-    n_live,
-    rings,
-    push,
-    yawed,
-    moved,
-    reward,
-    components,
-    obs,
-    sensor_out,
-    odor_out,
-):
+def step_checked(env, actions, reward, components, obs, sensor_out, odor_out):
     """step_kernel after checking every action is in [0, n_actions); False (and no change)
     otherwise. One call from Python instead of two: dispatch costs as much as small steps."""
-    if not actions_valid(actions, n_actions):
+    tables = env.tables
+    if not actions_valid(actions, tables.n_actions):
         return False
-    step_kernel(
-        actions,
-        params,
-        pidx,
-        yaw,
-        t_max,
-        rules,
-        rng,
-        envp,
-        agents,
-        found,
-        found_step,
-        t,
-        done,
-        terminated,
-        truncated,
-        sensor,
-        odor,
-        live,
-        live_xy,
-        n_live,
-        rings,
-        push,
-        yawed,
-        moved,
-        reward,
-        components,
-        obs,
-        sensor_out,
-        odor_out,
-    )
+    out = StepOut(reward, components, obs, sensor_out, odor_out)
+    step_kernel(actions, tables, env.state, env.scratch, out)
     return True
 
 
+@njit(cache=True, error_model="numpy")
+def _step_chunk(env, actions, out, lo, hi):
+    """step_kernel on envs lo..hi-1: the records' views, each along its batch axis."""
+    t, s, w = env.tables, env.state, env.scratch
+    tables = EnvTables(
+        t.params,
+        t.pidx[lo:hi],
+        t.yaw,
+        t.envp[:, lo:hi],
+        t.start[lo:hi],
+        t.base[lo:hi],
+        t.t_max,
+        t.n_actions,
+        t.rules,
+    )
+    state = EnvState(
+        s.agents[:, :, lo:hi],
+        s.target_pos[lo:hi],
+        s.found[lo:hi],
+        s.found_step[lo:hi],
+        s.t[lo:hi],
+        s.done[lo:hi],
+        s.terminated[lo:hi],
+        s.truncated[lo:hi],
+        s.sensor[lo:hi],
+        s.odor[lo:hi],
+        s.live[lo:hi],
+        s.live_xy[lo:hi],
+        s.n_live[lo:hi],
+        s.rings[lo:hi],
+        s.rng[lo:hi],
+    )
+    scratch = Scratch(w.push[lo:hi], w.yawed[:, :, lo:hi], w.moved[:, lo:hi])
+    part = StepOut(
+        out.reward[lo:hi],
+        out.components[lo:hi],
+        out.obs[lo:hi],
+        out.sensor[lo:hi],
+        out.odor[lo:hi],
+    )
+    step_kernel(actions[lo:hi], tables, state, scratch, part)
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
-def step_kernel_parallel(
-    n_chunks,
-    n_actions,
-    actions,
-    params,
-    pidx,
-    yaw,
-    t_max,
-    rules,
-    rng,
-    envp,
-    agents,
-    found,
-    found_step,
-    t,
-    done,
-    terminated,
-    truncated,
-    sensor,
-    odor,
-    live,
-    live_xy,
-    n_live,
-    rings,
-    push,
-    yawed,
-    moved,
-    reward,
-    components,
-    obs,
-    sensor_out,
-    odor_out,
-):
+def step_kernel_parallel(env, n_chunks, actions, reward, components, obs, sensor_out, odor_out):
     """step_checked over n_chunks slices of the batch in parallel threads; envs share nothing
     (own RNG stream, own scratch rows), so the numbers equal the single-thread kernel's."""
-    if not actions_valid(actions, n_actions):
+    if not actions_valid(actions, env.tables.n_actions):
         return False
-    n_batch = agents.shape[2]
+    out = StepOut(reward, components, obs, sensor_out, odor_out)
+    n_batch = env.state.agents.shape[2]
     size = (n_batch + n_chunks - 1) // n_chunks
     for c in prange(n_chunks):
         lo = c * size
         hi = min(lo + size, n_batch)
         if lo >= hi:
             continue
-        step_kernel(
-            actions[lo:hi],
-            params,
-            pidx[lo:hi],
-            yaw,
-            t_max,
-            rules,
-            rng[lo:hi],
-            envp[:, lo:hi],
-            agents[:, :, lo:hi],
-            found[lo:hi],
-            found_step[lo:hi],
-            t[lo:hi],
-            done[lo:hi],
-            terminated[lo:hi],
-            truncated[lo:hi],
-            sensor[lo:hi],
-            odor[lo:hi],
-            live[lo:hi],
-            live_xy[lo:hi],
-            n_live[lo:hi],
-            rings[lo:hi],
-            push[lo:hi],
-            yawed[:, :, lo:hi],
-            moved[:, lo:hi],
-            reward[lo:hi],
-            components[lo:hi],
-            obs[lo:hi],
-            sensor_out[lo:hi],
-            odor_out[lo:hi],
-        )
+        _step_chunk(env, actions, out, lo, hi)
     return True
 
 
 @njit(cache=True, error_model="numpy")
-def state_kernel(params, pidx, t_max, agents, target_pos, found, t, out):
+def state_kernel(env, out):
     """Global state [B, S]: agents' (x/m, y/n, cos φ, sin φ), targets' (x/m, y/n, found), t/T."""
+    tables, s = env.tables, env.state
+    agents, target_pos, found = s.agents, s.target_pos, s.found
     n_agents, n_batch = agents.shape[1], agents.shape[2]
     n_targets = found.shape[1]
     for b in range(n_batch):
-        p = pidx[b]
-        inv_w = params[p, P_INV_W]
-        inv_h = params[p, P_INV_H]
+        p = tables.pidx[b]
+        inv_w = tables.params[p, P_INV_W]
+        inv_h = tables.params[p, P_INV_H]
         k = 0
         for i in range(n_agents):
             out[b, k] = agents[A_X, i, b] * inv_w
@@ -829,4 +720,4 @@ def state_kernel(params, pidx, t_max, agents, target_pos, found, t, out):
             out[b, k + 1] = target_pos[b, j, 1] * inv_h
             out[b, k + 2] = 1.0 if found[b, j] else 0.0
             k += 3
-        out[b, k] = t[b] / t_max
+        out[b, k] = s.t[b] / tables.t_max
