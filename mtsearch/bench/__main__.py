@@ -5,11 +5,15 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import inspect
 import json
 import sys
 from pathlib import Path
 
 from mtsearch.bench import BENCH_MODULES
+
+# The commit before the environment state became records (mtsearch/env/types.py).
+BASELINE = "fac2b09"
 
 
 def _format(value) -> str:
@@ -22,6 +26,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mtsearch.bench", description=__doc__)
     parser.add_argument("--out", default="results/bench", help="folder for <name>.json")
     parser.add_argument("--only", nargs="*", choices=BENCH_MODULES, help="run only these")
+    parser.add_argument(
+        "--baseline",
+        default=BASELINE,
+        metavar="COMMIT",
+        help="modules that can (env) also time this commit's code side by side; '' skips "
+        f"(default {BASELINE})",
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -30,7 +41,9 @@ def main(argv: list[str] | None = None) -> int:
         module_name = f"mtsearch.bench.{name}"
         if importlib.util.find_spec(module_name) is None:
             continue
-        result = importlib.import_module(module_name).run()
+        run = importlib.import_module(module_name).run
+        takes_baseline = "baseline" in inspect.signature(run).parameters
+        result = run(baseline=args.baseline or None) if takes_baseline else run()
         path = out / f"{name}.json"
         tmp = path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")

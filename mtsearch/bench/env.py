@@ -3,19 +3,29 @@
 Throughput is timed in CPU time of the benchmark thread (time.thread_time), so other load on
 a shared machine does not count; on an idle machine it equals wall time. One thread, plus one
 wall-clock row with the batch split over every core of the machine (BatchedSearchEnv threads).
+
+With a baseline commit, the step of that commit's code is timed side by side with this tree's:
+the commit's mtsearch/ is unpacked (git archive) into a temporary folder, and two interpreters,
+one on each tree, run their own kernel_rate in alternation, so one slow spell hits both.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+import json
 import os
 import platform
 import subprocess
 import sys
+import tarfile
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
+import mtsearch
 from mtsearch.config import EnvConfig
 from mtsearch.env.batched import BatchedSearchEnv
 from mtsearch.env.reference import ReferenceEnv
@@ -38,6 +48,25 @@ env.set_state(t=1)
 env.state()
 print(time.perf_counter() - t0)
 """
+
+
+# Serves kernel_rate of the tree on its PYTHONPATH: one JSON [B, seconds] per line in, one
+# rate per line out, after compiling and warming up every batch size.
+_RATE_SERVER = """
+import json, sys
+from mtsearch.bench.env import BATCH_SIZES, kernel_rate
+from mtsearch.config import EnvConfig
+config = EnvConfig()
+for b in BATCH_SIZES:
+    kernel_rate(config, b, 0.05)
+print("ready", flush=True)
+for line in sys.stdin:
+    b, seconds = json.loads(line)
+    print(json.dumps(kernel_rate(config, b, seconds)), flush=True)
+"""
+
+# The folder that holds the mtsearch package being run (a checkout's root).
+TREE = Path(mtsearch.__file__).resolve().parents[1]
 
 
 def _actions(n_batch: int, n_agents: int, steps: int) -> np.ndarray:
@@ -99,10 +128,17 @@ def _range(kernel: list[float], ref: np.ndarray) -> list[float]:
     return [float(r.min()), float(r.max())]
 
 
-def compile_seconds() -> tuple[float, float]:
-    """Import + first calls in a fresh interpreter: cold (empty numba cache), then warm."""
+def _with_path(tree: Path) -> dict[str, str]:
+    """os.environ with tree first on PYTHONPATH."""
+    path = os.environ.get("PYTHONPATH")
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), *([path] if path else [])])}
+
+
+def compile_seconds(tree: Path = TREE) -> tuple[float, float]:
+    """Import + first calls in a fresh interpreter on tree's mtsearch: cold (empty numba
+    cache), then warm."""
     with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "NUMBA_NUM_THREADS": "1"}
+        env = {**_with_path(tree), "NUMBA_CACHE_DIR": cache, "NUMBA_NUM_THREADS": "1"}
         times = []
         for _ in range(2):
             out = subprocess.run(
@@ -116,9 +152,135 @@ def compile_seconds() -> tuple[float, float]:
     return times[0], times[1]
 
 
-def run(seconds: float = 1.5, rounds: int = 5) -> dict:
+def _git(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["git", "-C", str(TREE), *args], capture_output=True, check=False)
+
+
+def unpack_commit(commit: str, dest: Path) -> str | None:
+    """Unpack mtsearch/ of commit into dest; None, or why it cannot be done."""
+    try:
+        top = _git("rev-parse", "--show-toplevel")
+        if top.returncode != 0 or Path(top.stdout.decode().strip()).resolve() != TREE:
+            return f"{TREE} is not the root of a git checkout"
+        if _git("rev-parse", "--verify", "--quiet", f"{commit}^{{commit}}").returncode != 0:
+            return f"commit {commit} is not in this checkout"
+        out = _git("archive", "--format=tar", commit, "mtsearch")
+    except OSError as e:
+        return f"git cannot run ({e})"
+    if out.returncode != 0:
+        return f"git archive {commit} failed: {out.stderr.decode(errors='replace').strip()}"
+    with tarfile.open(fileobj=io.BytesIO(out.stdout)) as tar:
+        tar.extractall(dest, filter="data")
+    return None
+
+
+class _RateServer:
+    """An interpreter on tree's mtsearch that answers kernel_rate requests."""
+
+    def __init__(self, tree: Path, log: Path) -> None:
+        self._log = log
+        with open(log, "w") as err:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-c", _RATE_SERVER],
+                env=_with_path(tree),
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=err,
+                text=True,
+            )
+
+    def _line(self) -> str:
+        line = self._proc.stdout.readline()
+        if not line:
+            tail = self._log.read_text().strip().splitlines()[-3:]
+            raise RuntimeError("the timing interpreter stopped: " + " | ".join(tail))
+        return line
+
+    def ready(self) -> None:
+        self._line()
+
+    def rate(self, n_batch: int, seconds: float) -> float:
+        self._proc.stdin.write(json.dumps([n_batch, seconds]) + "\n")
+        self._proc.stdin.flush()
+        return float(self._line())
+
+    def close(self) -> None:
+        with contextlib.suppress(BrokenPipeError):
+            self._proc.stdin.close()
+        self._proc.wait()
+
+
+def side_by_side(commit: str, seconds: float, rounds: int) -> dict:
+    """kernel_rate of this tree and of commit's code at each batch size, in alternating
+    rounds (who goes first alternates too); ratios this/commit are medians over rounds."""
+    with tempfile.TemporaryDirectory() as tmp:
+        old_tree = Path(tmp, "tree")
+        why = unpack_commit(commit, old_tree)
+        if why is not None:
+            return {"commit": commit, "skipped": why}
+        servers = {
+            "this": _RateServer(TREE, Path(tmp, "this.log")),
+            "base": _RateServer(old_tree, Path(tmp, "base.log")),
+        }
+        try:
+            for server in servers.values():
+                server.ready()
+            per_round = {(side, b): [] for side in servers for b in BATCH_SIZES}
+            part = seconds / rounds
+            for r in range(rounds):
+                for b in BATCH_SIZES:
+                    for side in ("this", "base") if r % 2 == 0 else ("base", "this"):
+                        per_round[side, b].append(servers[side].rate(b, part))
+        except (RuntimeError, BrokenPipeError) as e:
+            return {"commit": commit, "skipped": str(e)}
+        finally:
+            for server in servers.values():
+                server.close()
+        try:
+            cold, warm = compile_seconds(old_tree)
+        except subprocess.CalledProcessError as e:
+            return {"commit": commit, "skipped": f"its compile run failed: {e.stderr[-200:]}"}
+    ratios = {b: np.array(per_round["this", b]) / per_round["base", b] for b in BATCH_SIZES}
+    return {
+        "commit": commit,
+        "agent_steps_per_s": {str(b): float(np.median(per_round["this", b])) for b in BATCH_SIZES},
+        "baseline_agent_steps_per_s": {
+            str(b): float(np.median(per_round["base", b])) for b in BATCH_SIZES
+        },
+        "ratio": {str(b): float(np.median(ratios[b])) for b in BATCH_SIZES},
+        "ratio_range": {
+            str(b): [float(ratios[b].min()), float(ratios[b].max())] for b in BATCH_SIZES
+        },
+        "baseline_compile_s": {"cold": cold, "warm": warm},
+    }
+
+
+def _side_rows(side: dict) -> list[list]:
+    commit = side["commit"]
+    if "skipped" in side:
+        return [[f"baseline {commit}", f"skipped: {side['skipped']}", ""]]
+    rows = []
+    for b in BATCH_SIZES:
+        rows.append(
+            [f"step() agent-steps/s, B={b}, this tree", side["agent_steps_per_s"][str(b)], "1/s"]
+        )
+        rows.append(
+            [
+                f"step() agent-steps/s, B={b}, {commit}",
+                side["baseline_agent_steps_per_s"][str(b)],
+                "1/s",
+            ]
+        )
+        rows.append([f"ratio this tree/{commit}, B={b}", side["ratio"][str(b)], "x"])
+    rows.append([f"JIT compile, cold cache, {commit}", side["baseline_compile_s"]["cold"], "s"])
+    rows.append([f"JIT compile, warm cache, {commit}", side["baseline_compile_s"]["warm"], "s"])
+    return rows
+
+
+def run(seconds: float = 1.5, rounds: int = 5, baseline: str | None = None) -> dict:
     """Kernel and reference timed in alternating rounds; rates and ratios are medians over
-    rounds, so a slow spell of a shared machine hits both sides of a ratio alike."""
+    rounds, so a slow spell of a shared machine hits both sides of a ratio alike. With a
+    baseline commit, also side_by_side(baseline, seconds, rounds)."""
     config = EnvConfig()
     cores = os.cpu_count() or 1
     top_b = BATCH_SIZES[-1]
@@ -146,6 +308,12 @@ def run(seconds: float = 1.5, rounds: int = 5) -> dict:
     rows.append(["JIT compile, cold cache", cold, "s"])
     rows.append(["JIT compile, warm cache", warm, "s"])
     top = rates[BATCH_SIZES[-1]]
+    side = None
+    if baseline:
+        # More and longer rounds than above: at 0.3 s a round, the ratio of one tree's rate to
+        # the other's ranged 0.6-1.2 at B = 1024 on a shared machine.
+        side = side_by_side(baseline, 4 * seconds, 2 * rounds)
+        rows += _side_rows(side)
     return {
         "config": {"n_agents": config.n_agents, "n_targets": config.n_targets, "threads": 1},
         "timer": "thread CPU time; compile times are wall time of a fresh interpreter",
@@ -162,6 +330,7 @@ def run(seconds: float = 1.5, rounds: int = 5) -> dict:
             "met_ratio": bool(ratio[top_b] >= GOAL_RATIO),
             "met_ratio_all_cores": bool(ratio["all"] >= GOAL_RATIO),
         },
+        "baseline": side,
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
         "rows": rows,
     }
