@@ -299,7 +299,7 @@ def refresh_kernel(env):
 def observe_kernel(tables, state, obs, sensor_out, odor_out):
     """Observations [B, N, D] of all envs (SPEC §1 layout), a function of the state alone, and
     copies of sensor and odor into sensor_out and odor_out (one load each for both: the stores
-    may alias them for the compiler, so a second loop would load again; observe() passes
+    may alias them for the compiler, so a second loop would load again; observe_into passes
     sensor and odor themselves)."""
     envp, t_max = tables.envp, tables.t_max
     agents, n_live, t, sensor, odor = state.agents, state.n_live, state.t, state.sensor, state.odor
