@@ -329,6 +329,16 @@ class BatchedSearchEnv:
         allowed = f"an integer array of shape {shape} with values in [0, {self.n_actions - 1}]"
         return _bad("step.actions", actions, allowed)
 
+    def record(self, envs: slice = slice(None)) -> EnvState:
+        """A copy of the state record of these envs (batch axes cut to them)."""
+        cut = {"agents": (slice(None), slice(None), envs)}
+        return EnvState(
+            **{
+                name: np.array(v[cut.get(name, envs)])
+                for name, v in zip(EnvState._fields, self._state, strict=True)
+            }
+        )
+
     def state(self) -> np.ndarray:
         """Global state [B, S] (SPEC §1): agents' poses, targets' (x, y, found), t / T_max."""
         out = np.empty((self.num_envs, self.state_dim))

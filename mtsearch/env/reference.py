@@ -11,8 +11,10 @@ import math
 import numpy as np
 
 from mtsearch.config import EnvConfig, start_positions
+from mtsearch.env import kernels as K
 from mtsearch.env.generator import LAYOUT_STREAM
 from mtsearch.env.kernels import COMPONENTS
+from mtsearch.env.types import EnvState
 from mtsearch.rng import seed_stream, uniform
 
 
@@ -248,6 +250,38 @@ class ReferenceEnv:
             comp["presence"] = -c.presence_penalty * step / c.max_steps
         reward = sum(comp[k] for k in COMPONENTS)
         return self.observe(), reward, self.terminated, self.truncated, comp
+
+    def record(self) -> EnvState:
+        """This env's state as the kernels' record (B = 1), from its own lists; the caches the
+        kernels derive (DERIVED_FIELDS: live lists, ring bits) are None."""
+        agents = np.zeros((K.N_PLANES, self.cfg.n_agents, 1))
+        planes = {
+            K.A_X: [p[0] for p in self.pos],
+            K.A_Y: [p[1] for p in self.pos],
+            K.A_PHI: self.heading,
+            K.A_COS: self.hcos,
+            K.A_SIN: self.hsin,
+            K.A_CONTACT: [float(c) for c in self.contact],
+        }
+        for plane, values in planes.items():
+            agents[plane, :, 0] = values
+        return EnvState(
+            agents=agents,
+            target_pos=np.array([self.targets], dtype=np.float64),
+            found=np.array([self.found], dtype=np.bool_),
+            found_step=np.array([self.found_step], dtype=np.int64),
+            t=np.array([self.t], dtype=np.int64),
+            done=np.array([self.done]),
+            terminated=np.array([self.terminated]),
+            truncated=np.array([self.truncated]),
+            sensor=np.array([self.sensor], dtype=np.float64),
+            odor=np.array([self.odor], dtype=np.float64),
+            live=None,
+            live_xy=None,
+            n_live=None,
+            rings=None,
+            rng=self.rng[None].copy(),
+        )
 
     def observe(self) -> np.ndarray:
         c = self.cfg

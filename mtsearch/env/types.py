@@ -55,6 +55,24 @@ class EnvState(NamedTuple):
     rng: np.ndarray  # [B, 4] uint64 xoshiro256** state per env
 
 
+# EnvState's fields that are an episode's state, and the caches the kernels derive from them
+# (live lists, ring bits of the last scan): an oracle of the episode needs the first only.
+EPISODE_FIELDS = (
+    "agents",
+    "target_pos",
+    "found",
+    "found_step",
+    "t",
+    "done",
+    "terminated",
+    "truncated",
+    "sensor",
+    "odor",
+    "rng",
+)
+DERIVED_FIELDS = ("live", "live_xy", "n_live", "rings")
+
+
 class Scratch(NamedTuple):
     """The step's working rows, rewritten by every step."""
 

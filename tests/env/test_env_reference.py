@@ -1,4 +1,5 @@
-"""The numba kernels equal the plain-Python reference to 1e-12 on random states."""
+"""The numba kernels equal the plain-Python reference to 1e-12 on random states: their
+outputs, and every episode field of the one state record both build."""
 
 import numpy as np
 import pytest
@@ -7,7 +8,9 @@ from env_helpers import assert_step_equal
 from mtsearch import EnvConfig
 from mtsearch.config import BOUNDARY_RULES
 from mtsearch.env import BatchedSearchEnv
+from mtsearch.env import kernels as K
 from mtsearch.env.reference import ReferenceEnv
+from mtsearch.env.types import DERIVED_FIELDS, EPISODE_FIELDS, EnvState
 
 
 def _random_state(rng, cfg):
@@ -49,6 +52,25 @@ CONFIGS = [
 ]
 
 
+def assert_same_record(kernel: EnvState, reference: EnvState) -> None:
+    """Every episode field of the state record equal (floats to 1e-12, headings up to a turn
+    of 2π); the reference keeps none of the kernels' caches."""
+    assert set(EPISODE_FIELDS) | set(DERIVED_FIELDS) == set(EnvState._fields)
+    for name in DERIVED_FIELDS:
+        assert getattr(reference, name) is None, name
+    for name in EPISODE_FIELDS:
+        got, want = getattr(kernel, name), getattr(reference, name)
+        assert got.shape == want.shape and got.dtype == want.dtype, name
+        if name == "agents":
+            turns = (got[K.A_PHI] - want[K.A_PHI]) / (2 * np.pi)
+            np.testing.assert_allclose(turns, np.round(turns), rtol=0, atol=1e-12)
+            got, want = np.delete(got, K.A_PHI, axis=0), np.delete(want, K.A_PHI, axis=0)
+        if got.dtype == np.float64:
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12, err_msg=name)
+        else:
+            np.testing.assert_array_equal(got, want, err_msg=name)
+
+
 @pytest.mark.parametrize("boundary", BOUNDARY_RULES)
 @pytest.mark.parametrize("cfg", CONFIGS, ids=range(len(CONFIGS)))
 def test_kernel_equals_reference_on_random_states(cfg, boundary):
@@ -71,6 +93,7 @@ def test_kernel_equals_reference_on_random_states(cfg, boundary):
             acts = rng.integers(0, cfg.n_actions, (3, cfg.n_agents))
             assert_step_equal(env, refs, acts)
             for b, r in enumerate(refs):
+                assert_same_record(env.record(slice(b, b + 1)), r.record())
                 np.testing.assert_allclose(env.state()[b], r.state(), rtol=0, atol=1e-12)
                 assert env.found_step[b].tolist() == r.found_step
                 assert env.contact[b].tolist() == r.contact
