@@ -105,3 +105,15 @@ def install(monkeypatch, algorithms: dict[str, Any] | None = None) -> dict[str, 
     monkeypatch.setattr(mtsearch.cli, "get_algorithm", lookup)
     monkeypatch.setattr(mtsearch.cli, "algorithm_names", lambda: tuple(algos))
     return algos
+
+
+def run_main(argv, capsys) -> tuple[int, str, str]:
+    """(exit status, stdout, stderr) of `mtsearch.cli.main(argv)`."""
+    import mtsearch.cli
+
+    try:
+        code = mtsearch.cli.main(argv)
+    except SystemExit as stop:
+        code = stop.code
+    out, err = capsys.readouterr()
+    return code, out, err

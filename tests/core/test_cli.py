@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from core_fakes import FakeAlgorithm, FakeConfig, install
+from core_fakes import FakeAlgorithm, FakeConfig, install, run_main
 
 import mtsearch.cli as cli
 from mtsearch.config import EnvConfig
@@ -21,20 +21,6 @@ from mtsearch.runs import RunSpec, RunStore
 from mtsearch.validation import check_int
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture
-def fake(monkeypatch):
-    return install(monkeypatch)["fake"]
-
-
-def run_main(argv, capsys):
-    try:
-        code = cli.main(argv)
-    except SystemExit as stop:
-        code = stop.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def train(tmp_path, capsys, *flags):

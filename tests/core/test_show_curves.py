@@ -7,30 +7,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
-from core_fakes import install
+from core_fakes import run_main
 from matplotlib.image import imread
 
-import mtsearch.cli as cli
 from mtsearch.algos.training_log import TrainingLog, log_path
 from mtsearch.experiments.curves import RunCurves, moving_average, plot_run_curves
 from mtsearch.runs import RunStore
 
 ROOT = Path(__file__).resolve().parents[2]
 PNG = b"\x89PNG\r\n\x1a\n"
-
-
-@pytest.fixture
-def fake(monkeypatch):
-    return install(monkeypatch)["fake"]
-
-
-def run_main(argv, capsys):
-    try:
-        code = cli.main(argv)
-    except SystemExit as stop:
-        code = stop.code
-    return (code, *capsys.readouterr())
 
 
 def _stored_run(tmp_path, capsys) -> str:
