@@ -17,7 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from mtsearch.algos.partial import PARTIAL_DIR
-from mtsearch.algos.training_log import log_path, read_log
+from mtsearch.algos.training_log import LOG_DIR, log_path, read_log
 from mtsearch.runs import RunStore
 
 FIRST = ("reward", "targets_found")  # panels in this order, then the rest as stored
@@ -48,7 +48,7 @@ def run_curves(run: str, runs_dir: str | os.PathLike[str]) -> RunCurves:
     store = RunStore(runs_dir)
     names = {p.stem.rsplit("-", 1)[-1]: p for p in store.paths()}
     logs = Path(runs_dir) / PARTIAL_DIR
-    live = {p.stem for p in (logs / "logs").glob("*.csv")}
+    live = {p.stem for p in (logs / LOG_DIR).glob("*.csv")}
     matches = sorted(
         key
         for key in set(names) | live
@@ -78,8 +78,11 @@ def _stored(path: Path) -> RunCurves:
 
 
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over the last `window` finite values (NaN where there are none)."""
+    """Trailing mean over the last `window` finite values (NaN where there are none); the
+    first points average what exists so far. Every figure's smoothing."""
     values = np.asarray(values, dtype=np.float64)
+    if window <= 1:
+        return values
     finite = np.isfinite(values)
     total = np.cumsum(np.insert(np.where(finite, values, 0.0), 0, 0.0))
     count = np.cumsum(np.insert(finite, 0, False).astype(np.int64))

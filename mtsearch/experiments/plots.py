@@ -19,6 +19,7 @@ from matplotlib import animation  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 from mtsearch.experiments import conciseness  # noqa: E402
+from mtsearch.experiments.curves import moving_average  # noqa: E402
 from mtsearch.experiments.grids import HEURISTICS  # noqa: E402
 from mtsearch.experiments.section_types import CellResult, SectionResult  # noqa: E402
 
@@ -40,23 +41,12 @@ FOUND_COLOR, UNFOUND_COLOR = "orange", "black"
 REFERENCE_STYLES = (("tab:gray", ":"), ("black", "--"))
 
 
-def smooth(values: np.ndarray, window: int) -> np.ndarray:
-    """Trailing moving average (the first points average what exists so far)."""
-    values = np.asarray(values, dtype=np.float64)
-    if window <= 1:
-        return values
-    c = np.cumsum(np.insert(values, 0, 0.0))
-    idx = np.arange(1, values.size + 1)
-    lo = np.maximum(idx - window, 0)
-    return (c[idx] - c[lo]) / (idx - lo)
-
-
 def seed_band(
     curves: Sequence[np.ndarray], window: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean over seeds of the smoothed curves, and the min / max over seeds."""
     n = min(len(c) for c in curves)
-    stack = np.stack([smooth(np.asarray(c)[:n], window) for c in curves])
+    stack = np.stack([moving_average(np.asarray(c)[:n], window) for c in curves])
     return stack.mean(axis=0), stack.min(axis=0), stack.max(axis=0)
 
 
@@ -286,7 +276,8 @@ def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path
         axes[0][j].set_title(title, fontsize=9)
         curve = np.asarray(best.curves.get("targets_found", []), dtype=np.float64)
         if curve.size:
-            axes[1][j].plot(np.arange(1, curve.size + 1), smooth(curve, _window(curve.size)), lw=1)
+            smoothed = moving_average(curve, _window(curve.size))
+            axes[1][j].plot(np.arange(1, curve.size + 1), smoothed, lw=1)
         axes[1][j].set_xlabel("training episode", fontsize=8)
         axes[1][j].set_ylabel("targets found per episode", fontsize=8)
         axes[1][j].tick_params(labelsize=7)

@@ -8,6 +8,7 @@ import pytest
 from exp_fakes import fake_result
 
 from mtsearch.experiments import plots
+from mtsearch.experiments.curves import moving_average
 from mtsearch.experiments.grids import QUICK, section_cells
 from mtsearch.experiments.section import run_section
 from mtsearch.runs import RunStore
@@ -91,7 +92,7 @@ def test_band_drawn_is_the_min_max_over_seeds(figures, sections):
     _, lo, hi = plots.seed_band(curves, plots._window(len(curves[0])))
     band = fig.axes[0].collections[0].get_paths()[0].vertices[:, 1]
     assert band.min() == pytest.approx(lo.min()) and band.max() == pytest.approx(hi.max())
-    smoothed = np.stack([plots.smooth(c, plots._window(len(c))) for c in curves])
+    smoothed = np.stack([moving_average(c, plots._window(len(c))) for c in curves])
     assert np.allclose(lo, smoothed.min(axis=0)) and np.allclose(hi, smoothed.max(axis=0))
 
 
