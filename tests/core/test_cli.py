@@ -191,15 +191,22 @@ def test_interrupt_keeps_finished_runs(tmp_path, capsys, fake, monkeypatch):
     assert len(list(tmp_path.glob("*.json"))) == 1
 
 
-def test_reproduce_delegates_to_the_pipeline(monkeypatch, capsys):
-    calls = []
-    module = types.ModuleType("mtsearch.experiments.reproduce")
-    module.add_arguments = lambda p: p.add_argument("--profile", default="paper")
-    module.main = lambda args: calls.append(args.profile) or 0
+def fake_pipeline(monkeypatch, flag: str, default, record=lambda args: args) -> list:
+    """Stand in for mtsearch.experiments.reproduce with one flag; returns the list of what
+    its main() was called with."""
     import mtsearch.experiments
 
+    calls = []
+    module = types.ModuleType("mtsearch.experiments.reproduce")
+    module.add_arguments = lambda p: p.add_argument(flag, default=default)
+    module.main = lambda args: calls.append(record(args)) or 0
     monkeypatch.setitem(sys.modules, "mtsearch.experiments.reproduce", module)
     monkeypatch.setattr(mtsearch.experiments, "reproduce", module, raising=False)
+    return calls
+
+
+def test_reproduce_delegates_to_the_pipeline(monkeypatch, capsys):
+    calls = fake_pipeline(monkeypatch, "--profile", "paper", record=lambda args: args.profile)
     code, _, _ = run_main(["reproduce", "--profile", "quick"], capsys)
     assert code == 0 and calls == ["quick"]
 
@@ -342,14 +349,7 @@ def test_listening_scheduler_passes_the_check(capsys):
 
 
 def test_reproduce_checks_its_scheduler_before_the_pipeline(monkeypatch, capsys):
-    calls = []
-    module = types.ModuleType("mtsearch.experiments.reproduce")
-    module.add_arguments = lambda p: p.add_argument("--scheduler", default=None)
-    module.main = lambda args: calls.append(args) or 0
-    import mtsearch.experiments
-
-    monkeypatch.setitem(sys.modules, "mtsearch.experiments.reproduce", module)
-    monkeypatch.setattr(mtsearch.experiments, "reproduce", module, raising=False)
+    calls = fake_pipeline(monkeypatch, "--scheduler", None)
     address = f"tcp://127.0.0.1:{closed_loopback_port()}"
     code, _, err = run_main(["reproduce", "--scheduler", address], capsys)
     assert code == 2 and f"argument --scheduler: {address} is unreachable" in err
@@ -388,14 +388,7 @@ def test_runs_dir_is_created_and_left_without_probe_files(tmp_path, capsys, fake
 
 
 def test_reproduce_checks_its_results_dir_before_the_pipeline(tmp_path, monkeypatch, capsys):
-    calls = []
-    module = types.ModuleType("mtsearch.experiments.reproduce")
-    module.add_arguments = lambda p: p.add_argument("--results-dir", default=None)
-    module.main = lambda args: calls.append(args) or 0
-    import mtsearch.experiments
-
-    monkeypatch.setitem(sys.modules, "mtsearch.experiments.reproduce", module)
-    monkeypatch.setattr(mtsearch.experiments, "reproduce", module, raising=False)
+    calls = fake_pipeline(monkeypatch, "--results-dir", None)
     (tmp_path / "blocker").write_text("a regular file")
     results = tmp_path / "blocker" / "results"
     code, _, err = run_main(["reproduce", "--results-dir", str(results)], capsys)
@@ -648,14 +641,7 @@ def test_progress_without_warm_up_starts_the_bar_at_once(capsys):
 def test_reproduce_device_needs_a_gpu_this_machine_has(monkeypatch, capsys):
     import torch
 
-    calls = []
-    module = types.ModuleType("mtsearch.experiments.reproduce")
-    module.add_arguments = lambda p: p.add_argument("--device", default="cpu")
-    module.main = lambda args: calls.append(args) or 0
-    import mtsearch.experiments
-
-    monkeypatch.setitem(sys.modules, "mtsearch.experiments.reproduce", module)
-    monkeypatch.setattr(mtsearch.experiments, "reproduce", module, raising=False)
+    calls = fake_pipeline(monkeypatch, "--device", "cpu")
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
     code, _, err = run_main(["reproduce", "--device", "cuda:7"], capsys)
