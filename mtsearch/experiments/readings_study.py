@@ -8,7 +8,6 @@ Outputs: <results_dir>/readings/metrics.json.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from collections.abc import Mapping, Sequence
@@ -30,20 +29,18 @@ from mtsearch.experiments.sensitivity import (
     Reading,
     Study,
     _band_checks,
-    _budget,
     _per_seed,
     _records,
     _stat,
     full_cells,
     load_study,
-    reading,
     run_study,
     screening_cells,
     select_from_store,
+    study_header,
 )
 from mtsearch.paper import load_paper
 from mtsearch.runs import RunStore
-from mtsearch.version import code_version
 
 N_SELECTED = 3
 REINFORCE_ALGOS = ("reinforce-ap", "reinforce")
@@ -211,7 +208,6 @@ def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, 
     full_c = full_cells(profile, selected, seeds, STUDY)
     have_full = all(store.has(s) for c in full_c for s in c.specs)
     full = _records(full_c, store) if have_full else []
-    sb, fb = _budget(profile, "screen", seeds), _budget(profile, "full", seeds)
     band = _band_checks(full)
     reached = sorted(
         {
@@ -225,14 +221,7 @@ def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, 
         if not cell.reference:
             rec["final_entropy"] = _run_entropies(cell.specs, store)
     return {
-        "section": READINGS_SECTION,
-        "profile": profile.name,
-        "code_version": code_version(),
-        "budget": {
-            "screen": {"episodes": sb.episodes, "seeds": sb.seeds, "max_steps": profile.max_steps},
-            "full": {"episodes": fb.episodes, "seeds": fb.seeds, "max_steps": profile.max_steps},
-        },
-        "readings": [dataclasses.asdict(reading(n, STUDY)) for n in (DEFAULT, *STUDY.names)],
+        **study_header(STUDY, profile, seeds),
         "cells": screen + full,
         "screen": scores(screen, "screen"),
         "selected": list(selected),

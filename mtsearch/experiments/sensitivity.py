@@ -164,6 +164,22 @@ def _budget(profile: Profile, stage: str, seeds: int | None, study: Study = STUD
     return Budget(b.episodes, b.seeds if seeds is None else seeds)
 
 
+def study_header(study: Study, profile: Profile, seeds: int | None) -> dict[str, Any]:
+    """What every study's metrics.json opens with: section, profile, code version, each
+    stage's budget and the readings."""
+    budget = {}
+    for stage in STAGES:
+        b = _budget(profile, stage, seeds, study)
+        budget[stage] = {"episodes": b.episodes, "seeds": b.seeds, "max_steps": profile.max_steps}
+    return {
+        "section": study.section,
+        "profile": profile.name,
+        "code_version": code_version(),
+        "budget": budget,
+        "readings": [dataclasses.asdict(reading(n, study)) for n in (DEFAULT, *study.names)],
+    }
+
+
 def reading_cell(
     profile: Profile, name: str, stage: str, seeds: int | None = None, study: Study = STUDY
 ) -> Cell:
@@ -413,16 +429,8 @@ def build_data(profile: Profile, store: RunStore, seeds: int | None = None) -> d
     full_c = full_cells(profile, selected, seeds)
     have_full = all(store.has(s) for c in full_c for s in c.specs)
     full = _records(full_c, store) if have_full else []
-    sb, fb = _budget(profile, "screen", seeds), _budget(profile, "full", seeds)
     return {
-        "section": SECTION,
-        "profile": profile.name,
-        "code_version": code_version(),
-        "budget": {
-            "screen": {"episodes": sb.episodes, "seeds": sb.seeds, "max_steps": profile.max_steps},
-            "full": {"episodes": fb.episodes, "seeds": fb.seeds, "max_steps": profile.max_steps},
-        },
-        "readings": [dataclasses.asdict(reading(n)) for n in (DEFAULT, *READING_NAMES)],
+        **study_header(STUDY, profile, seeds),
         "cells": screen + full,
         "screen": {"shifts": [_shift_record(s) for s in shifts(screen, "screen")]},
         "selected": list(selected),
