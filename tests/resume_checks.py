@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mtsearch.algos import get_algorithm
+
 GROUPS = ("curves", "checkpoints", "final_episodes", "trajectory", "weights")
 
 
@@ -22,6 +24,14 @@ def kill_after(calls: int):
             raise Kill
 
     return progress
+
+
+def train_by_spec(specs, folder=None, progress=None, every: int | None = None) -> dict:
+    """Each spec's RunResult from training `specs` as one population; with a folder, resumable
+    there, saving every `every` episodes."""
+    resume = {} if folder is None else {"checkpoint_dir": folder, "checkpoint_every": every}
+    results = get_algorithm(specs[0].algo).train(specs, progress=progress, **resume)
+    return {r.spec: r for r in results}
 
 
 def assert_same_run(a, b) -> None:

@@ -12,7 +12,7 @@ from mtsearch.config import EnvConfig
 from mtsearch.env import BatchedSearchEnv
 from mtsearch.experiments.executor import partial_dir, run_specs
 from mtsearch.runs import RunSpec, RunStore
-from tests.resume_checks import Kill, assert_same_run, kill_after
+from tests.resume_checks import Kill, assert_same_run, kill_after, train_by_spec
 
 # Random targets (mode "mix") and preference selection: both RNG streams matter.
 ENV = EnvConfig(n_agents=2, n_targets=2, max_steps=40)
@@ -25,16 +25,12 @@ EVERY = 7
 
 
 def _train(specs, folder, progress=None):
-    algo = get_algorithm("reinforce-ap")
-    return {
-        r.spec: r
-        for r in algo.train(specs, progress=progress, checkpoint_dir=folder, checkpoint_every=EVERY)
-    }
+    return train_by_spec(specs, folder, progress, EVERY)
 
 
 @pytest.fixture(scope="module")
 def straight():
-    return {r.spec: r for r in get_algorithm("reinforce-ap").train(SPECS)}
+    return train_by_spec(SPECS)
 
 
 def test_killed_population_resumes_bit_for_bit(tmp_path, straight):

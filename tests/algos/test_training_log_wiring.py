@@ -11,7 +11,7 @@ from mtsearch.algos import get_algorithm
 from mtsearch.algos.training_log import log_path, read_log
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
-from tests.resume_checks import Kill, assert_same_run, kill_after
+from tests.resume_checks import Kill, assert_same_run, kill_after, train_by_spec
 
 ENV = EnvConfig(n_agents=2, n_targets=2, max_steps=25)
 CASES = {
@@ -43,11 +43,7 @@ def _specs(algo: str) -> list[RunSpec]:
 
 
 def _train(algo: str, folder, progress=None) -> dict:
-    every = CASES[algo][1]
-    results = get_algorithm(algo).train(
-        _specs(algo), progress=progress, checkpoint_dir=folder, checkpoint_every=every
-    )
-    return {r.spec: r for r in results}
+    return train_by_spec(_specs(algo), folder, progress, CASES[algo][1])
 
 
 @pytest.mark.parametrize("algo", sorted(CASES))

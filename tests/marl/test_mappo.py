@@ -9,7 +9,7 @@ from mtsearch.algos.partial import partial_path
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
-from tests.resume_checks import Kill, assert_same_run, kill_after
+from tests.resume_checks import Kill, assert_same_run, kill_after, train_by_spec
 
 
 @pytest.mark.parametrize(
@@ -91,16 +91,12 @@ EVERY = 12  # saves after 12, 24 and 36 episodes (batches of 4)
 
 
 def _train(specs, folder, progress=None):
-    algo = get_algorithm("mappo")
-    return {
-        r.spec: r
-        for r in algo.train(specs, progress=progress, checkpoint_dir=folder, checkpoint_every=EVERY)
-    }
+    return train_by_spec(specs, folder, progress, EVERY)
 
 
 @pytest.fixture(scope="module")
 def straight():
-    return {r.spec: r for r in get_algorithm("mappo").train(SPECS)}
+    return train_by_spec(SPECS)
 
 
 def test_killed_population_resumes_bit_for_bit(tmp_path, straight):

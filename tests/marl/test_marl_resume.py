@@ -17,7 +17,7 @@ from mtsearch.algos.partial import (
 )
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
-from tests.resume_checks import Kill, assert_same_run
+from tests.resume_checks import Kill, assert_same_run, train_by_spec
 
 ENV = EnvConfig(n_agents=2, n_targets=3, max_steps=20)
 # The ring (6 episodes) wraps long before the end; targets are copied every 5 episodes.
@@ -56,16 +56,13 @@ def _kill_after(episodes):
 
 
 def _train(specs, folder, progress=None):
-    algo = get_algorithm(specs[0].algo)
-    every = CASES[specs[0].algo][1]
-    results = algo.train(specs, progress=progress, checkpoint_dir=folder, checkpoint_every=every)
-    return {r.spec: r for r in results}
+    return train_by_spec(specs, folder, progress, CASES[specs[0].algo][1])
 
 
 @functools.cache
 def _straight(algo):
     """The uninterrupted runs (no checkpoint_dir: the buffer stays in memory)."""
-    return {r.spec: r for r in get_algorithm(algo).train(_specs(algo))}
+    return train_by_spec(_specs(algo))
 
 
 @pytest.mark.parametrize(
