@@ -5,7 +5,8 @@ computation: per step one forward for all K policies (stacked weights; on the CP
 call, `PolicyStack.rollout_probs`, elsewhere torch), then the numba selection and env step;
 after the episode one update for all K runs (runs' parameters are disjoint, so each run gets
 its own gradient): on the CPU a hand BPTT from the rollout's records
-(`PolicyStack.accumulate_grads`), elsewhere autograd through a recompute-forward; then
+(`PolicyStack.accumulate_grads`), elsewhere the shared GRU op over the episode again
+(`PolicyStack.sequence`, mtsearch.algos.gru); then
 per-run grad-norm clipping and RMSprop. Every per-run quantity (env stream, selection stream,
 initial weights, optimizer state, buffer shapes) depends only on that run, so a run gives the
 same numbers, bit for bit, alone or in any population.
@@ -395,7 +396,7 @@ class ReinforceTrainer(PopulationTrainer):
             [self.n if c.loss_norm == "steps_agents" else 1 for c in self.configs]
         )
         self.omega2 = np.array([c.omega2 for c in self.configs], dtype=np.float32)
-        # On the CPU: hand BPTT from rollout records; elsewhere: autograd through `sequence`.
+        # On the CPU: hand BPTT from rollout records; elsewhere: the shared GRU op (`sequence`).
         self.fast = self.device.type == "cpu"
         self.rec = (
             new_records(self.k, self.t_max, self.n, c0.hidden, self.n_act) if self.fast else None
