@@ -1,8 +1,9 @@
-"""make bench: each module mtsearch.bench.<name> (env, train, baselines, mappo) has run() -> dict.
+"""make bench: each module mtsearch.bench.<name> (env, train, baselines, mappo, numerics) has
+run() -> dict.
 
 Contract: `run()` returns a JSON-serializable dict with a key "rows": a list of
 [label, value, unit] triples shown in the table; the whole dict is written to
 results/bench/<name>.json.
 """
 
-BENCH_MODULES = ("env", "train", "baselines", "mappo")
+BENCH_MODULES = ("env", "train", "baselines", "mappo", "numerics")

@@ -1,7 +1,6 @@
 """SPEC §2.1's readings S1-S5 of Improved REINFORCE: config fields, their numerics, the learner
 diagnostics, the divergence guard, and the bandit that shows why the SPEC reading collapses."""
 
-import hashlib
 import math
 
 import numpy as np
@@ -26,39 +25,28 @@ from mtsearch.algos.reinforce import (
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import FINAL_STREAM, record_trajectory, run_episodes
 from mtsearch.runs import RunSpec
+from tests.pins import READINGS_ENV, check_exact, reinforce_population, trainer_digests
 from tests.resume_checks import assert_same_run
 
-ENV = EnvConfig(max_steps=60)
+ENV = READINGS_ENV
 LN3 = math.log(3.0)
-# Of the default 40-episode population below, computed by the code before the readings existed.
-DEFAULT_POPULATION_SHA256 = "3a480fc042cef4903425c0af9bb206232348c50eb99f3d68d89df240e581c812"
+# Of the default 40-episode population, computed by the code before the readings existed:
+# exact bits per CPU family (tests/pins.py), and the episode outcomes every CPU gives.
+DEFAULT_POPULATION_EXACT = {
+    "GenuineIntel AVX512": "3a480fc042cef4903425c0af9bb206232348c50eb99f3d68d89df240e581c812",
+    "AuthenticAMD AVX2": "f57daa9fe36ff155d5ee8d66ddde3ff5b8455aa699a81e7373bf499ca83fa613",
+}
+DEFAULT_POPULATION_OUTCOMES = "3389854578bd4774cf97400e0e7a07155b4ada9dc38648173d8510d1fa6bab92"
 
 
 def _digest(tr: ReinforceTrainer) -> str:
-    h = hashlib.sha256()
-    for key in CURVE_KEYS:
-        if key != "wall_ms":
-            h.update(np.ascontiguousarray(tr.curves[key]).tobytes())
-    for key in sorted(tr.ckpt):
-        if key != "wall_ms":
-            h.update(np.ascontiguousarray(np.stack(tr.ckpt[key], 1)).tobytes())
-    for name in sorted(tr.stack.params):
-        h.update(tr.stack.params[name].detach().numpy().tobytes())
-    return h.hexdigest()
+    return trainer_digests(tr)["exact"]
 
 
-def _population(seeds=(3, 4), omega2s=(0.95, 0.8), **readings) -> ReinforceTrainer:
-    cfgs = [
-        ReinforceConfig(episodes=40, checkpoints=5, final_episodes=3, omega2=w, **readings)
-        for w in omega2s
-    ]
-    tr = ReinforceTrainer([ENV] * len(cfgs), cfgs, list(seeds))
-    tr.train()
-    return tr
-
-
-def test_default_reading_trains_bit_for_bit_as_before():
-    assert _digest(_population()) == DEFAULT_POPULATION_SHA256
+def test_default_reading_trains_as_before(default_population):
+    got = trainer_digests(default_population)
+    assert got["outcomes"] == DEFAULT_POPULATION_OUTCOMES
+    check_exact(DEFAULT_POPULATION_EXACT, got["exact"])
 
 
 def test_readings_at_default_stay_out_of_the_dict():
@@ -151,7 +139,7 @@ def test_episode_diagnostics_by_hand():
 
 @pytest.fixture(scope="module")
 def default_population():
-    return _population()
+    return reinforce_population()
 
 
 def test_diagnostics_are_stored_per_episode(default_population):
@@ -181,7 +169,7 @@ READINGS = [
     "readings", READINGS, ids=lambda r: "-".join(f"{k}={v}" for k, v in r.items())
 )
 def test_each_reading_trains_and_changes_the_numbers(readings, default_population):
-    tr = _population(**readings)
+    tr = reinforce_population(**readings)
     assert all(np.isfinite(tr.curves[key]).all() for key in DIAGNOSTIC_KEYS)
     assert _digest(tr) != _digest(default_population)
 
