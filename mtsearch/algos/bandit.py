@@ -18,10 +18,10 @@ from mtsearch.algos.optim import StackedRMSprop
 from mtsearch.algos.population import single_thread
 from mtsearch.algos.reinforce import (
     ReinforceConfig,
-    centre_returns,
     discounted_returns,
     reinforce_loss,
     selector_mode,
+    shape_returns,
 )
 from mtsearch.algos.selection import Selector
 from mtsearch.validation import check_int, check_real, fail
@@ -95,8 +95,7 @@ def run_bandit(
             rewards = means[acts] + noise * draws
             returns = np.empty((s, pulls))
             discounted_returns(rewards, lengths, np.zeros(s), returns)  # γ = 0: G_t = r_t
-            if config.returns == "centred":
-                centre_returns(returns, lengths, active)
+            shape_returns(returns, lengths, [config.returns] * s, active)
             logits = theta.unsqueeze(1).expand(s, pulls, 1, a)
             loss = reinforce_loss(
                 logits,
@@ -121,6 +120,7 @@ def bandit_table(seeds: Sequence[int] = (0, 1, 2, 3, 4)) -> list[dict]:
         ("argmax (SPEC)", NEGATIVE_ARMS, {}),
         ("argmax (SPEC)", POSITIVE_ARMS, {}),
         ("argmax, centred returns (S5)", NEGATIVE_ARMS, {"returns": "centred"}),
+        ("argmax, standardised returns (S5)", NEGATIVE_ARMS, {"returns": "standardised"}),
         ("sample, log p (S1)", NEGATIVE_ARMS, {"preference_action": "sample"}),
         (
             "sample, log q (S1 on-policy)",

@@ -19,7 +19,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -59,7 +59,7 @@ READING_CHOICES = {
     "eval_action": ("argmax", "sample"),
     "eps_schedule": ("linear", "decay"),
     "loss_norm": ("steps", "steps_agents"),
-    "returns": ("raw", "centred"),
+    "returns": ("raw", "centred", "standardised"),
 }
 READING_DEFAULTS = {
     **{name: allowed[0] for name, allowed in READING_CHOICES.items()},
@@ -97,7 +97,7 @@ class ReinforceConfig(ConfigMixin):
     eps_decay: float = 0.00064  # S3 "decay": ε falls this much per episode ...
     eps_min: float = 0.02  # ... to this floor
     loss_norm: str = "steps"  # S4: Eq. 19's sum divided by T, or by T·N_R
-    returns: str = "raw"  # S5: G_t as is, or centred on the episode's mean G_t
+    returns: str = "raw"  # S5: G_t as is, centred on the episode's mean, or standardised
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -220,6 +220,10 @@ def reinforce_loss(
     return -(returns.unsqueeze(-1) * logp).sum(dim=(1, 2)) / lengths  # Eq. 19
 
 
+# The PyTorch REINFORCE example's guard against a zero spread.
+STANDARDISE_EPS = float(np.finfo(np.float32).eps)
+
+
 def centre_returns(returns: np.ndarray, lengths: np.ndarray, rows: np.ndarray) -> None:
     """S5: G_t less the mean G_t of the episode's steps, in place, for the runs `rows`; steps
     after an episode's end stay zero."""
@@ -227,6 +231,30 @@ def centre_returns(returns: np.ndarray, lengths: np.ndarray, rows: np.ndarray) -
         n = lengths[k]
         if n > 0:
             returns[k, :n] -= returns[k, :n].mean()
+
+
+def standardise_returns(returns: np.ndarray, lengths: np.ndarray, rows: np.ndarray) -> None:
+    """S5: (G_t − mean) / (std + eps) over the episode's steps, in place, for the runs `rows`,
+    as the PyTorch REINFORCE example has it (torch's std: with Bessel's correction); a
+    one-step episode has no spread and is only centred."""
+    centre_returns(returns, lengths, rows)
+    for k in np.flatnonzero(rows):
+        n = lengths[k]
+        if n > 1:
+            returns[k, :n] /= returns[k, :n].std(ddof=1) + STANDARDISE_EPS
+
+
+RETURN_READINGS = {"centred": centre_returns, "standardised": standardise_returns}
+
+
+def shape_returns(
+    returns: np.ndarray, lengths: np.ndarray, readings: Sequence[str], active: np.ndarray
+) -> None:
+    """S5 for every run: each active run's returns as its reading has them, in place."""
+    for name, apply in RETURN_READINGS.items():
+        rows = active & (np.asarray(readings) == name)
+        if rows.any():
+            apply(returns, lengths, rows)
 
 
 def episode_diagnostics(
@@ -391,7 +419,7 @@ class ReinforceTrainer(PopulationTrainer):
         self.ckpt = {key: [] for key in CURVE_KEYS + ("success",)}
         self.eval_sample = np.array([c.eval_action == "sample" for c in self.configs])
         self.behaviour = np.array([c.log_prob == "behaviour" for c in self.configs])
-        self.centred = np.array([c.returns == "centred" for c in self.configs])
+        self.return_readings = [c.returns for c in self.configs]
         self.loss_steps = np.array(
             [self.n if c.loss_norm == "steps_agents" else 1 for c in self.configs]
         )
@@ -475,8 +503,7 @@ class ReinforceTrainer(PopulationTrainer):
         returns = np.empty((k, t_max))
         discounted_returns(rewards, lengths, self.gamma, returns)
         diagnostics = episode_diagnostics(step_logits, returns, lengths)
-        if self.centred.any():
-            centre_returns(returns, lengths, self.centred)
+        shape_returns(returns, lengths, self.return_readings, np.ones(k, dtype=bool))
         behaviour = None
         if lams is not None:
             behaviour = (

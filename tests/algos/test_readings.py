@@ -8,12 +8,19 @@ import pytest
 import torch
 
 from mtsearch.algos import get_algorithm
-from mtsearch.algos.bandit import NEGATIVE_ARMS, POSITIVE_ARMS, bandit_config, run_bandit
+from mtsearch.algos.bandit import (
+    NEGATIVE_ARMS,
+    POSITIVE_ARMS,
+    bandit_config,
+    bandit_table,
+    run_bandit,
+)
 from mtsearch.algos.partial import TrainingDiverged, partial_path
 from mtsearch.algos.reinforce import (
     CURVE_KEYS,
     DIAGNOSTIC_KEYS,
     READING_CHOICES,
+    STANDARDISE_EPS,
     ReinforceConfig,
     ReinforceTrainer,
     StackGreedyPolicy,
@@ -21,6 +28,8 @@ from mtsearch.algos.reinforce import (
     episode_diagnostics,
     reinforce_loss,
     score_log_prob,
+    shape_returns,
+    standardise_returns,
 )
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import FINAL_STREAM, record_trajectory, run_episodes
@@ -124,6 +133,26 @@ def test_centred_returns_have_zero_mean_over_the_episode_only():
     returns = np.array([[4.0, 2.0, 0.0, 0.0], [1.0, 2.0, 3.0, 4.0]])
     centre_returns(returns, np.array([2, 4]), np.array([True, False]))
     np.testing.assert_array_equal(returns, [[1.0, -1.0, 0.0, 0.0], [1.0, 2.0, 3.0, 4.0]])
+
+
+def test_standardised_returns_by_hand():
+    # Episode 0: G = 1, 2, 3, 6; mean 3, deviations −2, −1, 0, 3, sample std √(14/3).
+    returns = np.array([[1.0, 2.0, 3.0, 6.0], [5.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0, 4.0]])
+    standardise_returns(returns, np.array([4, 1, 4]), np.array([True, True, False]))
+    sd = math.sqrt(14.0 / 3.0) + STANDARDISE_EPS
+    np.testing.assert_allclose(returns[0], [-2.0 / sd, -1.0 / sd, 0.0, 3.0 / sd], rtol=1e-15)
+    np.testing.assert_array_equal(returns[1], [0.0, 0.0, 0.0, 0.0])  # one step: centred only
+    np.testing.assert_array_equal(returns[2], [1.0, 2.0, 3.0, 4.0])  # not a standardised run
+
+
+def test_shape_returns_applies_each_runs_own_reading():
+    returns = np.array([[4.0, 2.0], [4.0, 2.0], [4.0, 2.0]])
+    shape_returns(
+        returns, np.array([2, 2, 2]), ["raw", "centred", "standardised"], np.ones(3, bool)
+    )
+    np.testing.assert_allclose(
+        returns, [[4.0, 2.0], [1.0, -1.0], [1 / math.sqrt(2), -1 / math.sqrt(2)]], rtol=1e-6
+    )
 
 
 def test_episode_diagnostics_by_hand():
@@ -275,6 +304,15 @@ def test_bandit_argmax_with_positive_returns_locks_onto_any_arm():
     run = run_bandit(bandit_config(), POSITIVE_ARMS)
     assert (run.probs.max(axis=1) > 0.98).all()
     assert (run.probs.argmax(axis=1) != 2).any()  # not always the best arm
+
+
+def test_bandit_reports_standardised_returns_beside_centred_ones():
+    rows = {r["reading"]: r for r in bandit_table(seeds=(0, 1))}
+    assert "argmax, centred returns (S5)" in rows
+    standardised = rows["argmax, standardised returns (S5)"]
+    # Like centring, standardising gives the better-than-average pulls a positive G: the
+    # best arm gains, and the argmax's lack of exploration stalls it far from 1.
+    assert all(0.34 < p < 0.9 for p in standardised["best_arm_prob"])
 
 
 @pytest.mark.parametrize("log_prob", ["p", "behaviour"])
