@@ -18,18 +18,18 @@ import numpy as np
 
 from mtsearch.algos.bandit import bandit_table
 from mtsearch.algos.entropy import UNIFORM_3, final_policy_entropy
+from mtsearch.experiments import joint_readings
 from mtsearch.experiments.grids import (
     READINGS_SECTION,
     SECTIONS,
     section_cells,
 )
+from mtsearch.experiments.readings_score import distance, paper_row
 from mtsearch.experiments.sensitivity import (
     DEFAULT,
-    SCREEN_METRICS,
     Reading,
     Study,
     _band_checks,
-    _per_seed,
     _records,
     _stat,
     full_cells,
@@ -39,7 +39,6 @@ from mtsearch.experiments.sensitivity import (
     select_from_store,
     study_header,
 )
-from mtsearch.paper import load_paper
 from mtsearch.runs import RunStore
 
 N_SELECTED = 3
@@ -113,25 +112,6 @@ READINGS = (
 )
 
 
-def _paper_row():
-    return load_paper().tables["table3"].row({"omega2": 0.95})
-
-
-def distance(record: Mapping[str, Any]) -> float | None:
-    """The plan's score D = max(|succ − paper| / 100, |avg_tgt − paper| / N_T) of one cell
-    record (paper protocol, mean over seeds); None without values."""
-    row = _paper_row()
-    n_targets = float(record["where"]["n_targets"])
-    scale = {"succ": 100.0, "avg_tgt": n_targets}
-    parts = []
-    for metric in SCREEN_METRICS:
-        values = _per_seed(_stat(record, metric))
-        if not values:
-            return None
-        parts.append(abs(float(np.mean(values)) - row.values[metric]) / scale[metric])
-    return max(parts)
-
-
 def scores(records: Sequence[Mapping[str, Any]], stage: str) -> list[dict[str, Any]]:
     """D of every cell of `stage`, in the plan's order (default first, references last)."""
     out = []
@@ -170,9 +150,11 @@ STUDY = Study(
     full_references=("random-clip", "random-once", "random-reflect"),
     build=lambda profile, store, seeds: build_data(profile, store, seeds),
     markdown=lambda data: readings_markdown(data),
+    later=joint_readings.later_stages,
 )
 
 
+EFFECTS_FIGURE = "factorial_effects.png"
 ENTROPY_EPISODES = 5  # final-protocol episodes per run (≈ 6 000 agent steps at T_max = 400)
 
 
@@ -230,6 +212,7 @@ def build_data(profile, store: RunStore, seeds: int | None = None) -> dict[str, 
         "reached": reached,
         "stored_entropy": stored_entropies(profile, store, seeds),
         "bandit": bandit_table(),
+        "joint": joint_readings.build(profile, store, seeds),
     }
 
 
@@ -324,7 +307,7 @@ def bandit_markdown(data: Mapping[str, Any] | None) -> str:
 
 def readings_summary(data: Mapping[str, Any] | None) -> str:
     """One line for the report's summary and the README: did any of the readings the paper
-    leaves open bring the improved REINFORCE to Table 3's headline row?"""
+    leaves open, alone or crossed, bring the improved REINFORCE to Table 3's headline row?"""
     what = (
         "Improved REINFORCE under the readings the paper leaves open (a pre-registered study; "
         "REPORT: 'Why the improved REINFORCE misses Table 3')"
@@ -334,16 +317,27 @@ def readings_summary(data: Mapping[str, Any] | None) -> str:
     if not data["full"]:
         return f"{what}: the full-budget stage is not stored yet; cannot be judged."
     reached = data.get("reached", [])
-    if reached:
-        return (
-            f"{what}: Table 3's ω₂ = 0.95 row is reached under {', '.join(reached)}, a reading "
-            "selected after seeing the paper's numbers."
-        )
-    tried = len(STUDY.ranked)
-    return (
-        f"{what}: none of the {tried} readings screened (each alone, and the public "
-        f"framework's bundle) reaches Table 3's ω₂ = 0.95 row at the full budget."
+    alone = (
+        f"Table 3's ω₂ = 0.95 row is reached under {', '.join(reached)}, a reading selected "
+        "after seeing the paper's numbers"
+        if reached
+        else f"none of the {len(STUDY.ranked)} readings screened alone (and the public "
+        "framework's bundle) reaches Table 3's ω₂ = 0.95 row at the full budget"
     )
+    joint = data.get("joint") or {}
+    if joint.get("second_reading"):
+        crossed = (
+            f"crossed, the cell {joint['second_reading']} reaches it on fresh seeds (selected "
+            "after seeing the paper's numbers: a reading, not a fix)"
+        )
+    elif joint.get("confirm"):
+        crossed = (
+            "crossed (36 factorial cells, 18 with S3 and S4), none of the three confirmed on "
+            "fresh seeds reaches it"
+        )
+    else:
+        crossed = "the readings crossed (stage 2) are not stored yet, so the verdict is open"
+    return f"{what}: {alone}; {crossed}."
 
 
 def readings_markdown(data: Mapping[str, Any] | None) -> str:
@@ -351,7 +345,7 @@ def readings_markdown(data: Mapping[str, Any] | None) -> str:
     if data is None:
         return "No readings-study runs under this profile.\n"
     flips = {r["name"]: r["flips"] for r in data["readings"]}
-    row = _paper_row()
+    row = paper_row()
     sb, fb = data["budget"]["screen"], data["budget"]["full"]
     paper = ", ".join(f"{m} {row.values[m]:g}" for m in ("succ", "avg_tgt", "avg_rew"))
     parts = [
@@ -381,6 +375,7 @@ def readings_markdown(data: Mapping[str, Any] | None) -> str:
         parts += ["Is the paper's row inside SPEC §6's band under each reading?", "\n".join(lines)]
     else:
         parts.append("The full-budget runs are not stored yet.")
+    parts += ["### Stage 2: the readings crossed", joint_readings.markdown(data.get("joint"))]
     return "\n\n".join(parts) + "\n"
 
 
@@ -474,6 +469,9 @@ def report_markdown(data: Mapping[str, Any] | None, results_dir: Path | None = N
         rel = f"{READINGS_SECTION}/figures/diagnostics_{stage}.png"
         if results_dir is not None and (Path(results_dir) / rel).exists():
             figures += [f"*Learner diagnostics, {stage} stage*", f"![diagnostics, {stage}]({rel})"]
+    rel = f"{READINGS_SECTION}/figures/{EFFECTS_FIGURE}"
+    if results_dir is not None and (Path(results_dir) / rel).exists():
+        figures += ["*Stage 2: the factors' effects*", f"![factorial effects]({rel})"]
     parts = [
         WHY,
         "**Verdict on the headline claim.** " + readings_summary(data),

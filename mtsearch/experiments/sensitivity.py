@@ -123,6 +123,9 @@ class Study:
     # Its metrics.json data from the run store (profile, store, seeds), and its report section.
     build: Callable[[Profile, RunStore, int | None], dict[str, Any]] = lambda *_: {}
     markdown: Callable[[Mapping[str, Any] | None], str] = lambda data: ""
+    # Stages after (b), each one's specs as far as the store tells them (a stage is known once
+    # the one before it is stored), in order.
+    later: Callable[[Profile, RunStore, int | None], list[list[RunSpec]]] = lambda *_: []
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -194,7 +197,9 @@ def reading_cell(
         del where["omega2"]
         base = find_cell(section_cells("5.4", profile, b.seeds), where)
         specs = tuple(
-            RunSpec(s.algo, dataclasses.replace(s.env, **r.env), s.algo_config, s.seed)
+            RunSpec(
+                s.algo, dataclasses.replace(s.env, **r.env), s.algo_config, s.seed + r.seed_offset
+            )
             for s in base.specs
         )
         return Cell(study.section, {**where, "reading": name, "stage": stage}, specs, True)
@@ -318,6 +323,7 @@ def planned_specs(
     selected = select_from_store(profile, store, seeds, study)
     if selected is not None:
         specs += [s for c in full_cells(profile, selected, seeds, study) for s in c.specs]
+    specs += [s for stage in study.later(profile, store, seeds) for s in stage]
     return unique_specs(specs)
 
 
@@ -333,17 +339,24 @@ def train_sensitivity(
     trainer: Trainer = train_population,
     study: Study = STUDY,
 ) -> tuple[tuple[str, ...], list[RunSpec]]:
-    """Train stage (a), select from the store, train stage (b); returns (selected, trained).
+    """Train stage (a), select from the store, train stage (b), then the study's later stages
+    one by one; returns (selected, trained).
 
-    `on_selected` sees stage (b)'s specs before they train (e.g. to extend a progress bar)."""
+    `on_selected` sees each stage's specs after (a) before they train (e.g. to extend a
+    progress bar)."""
     screen = [s for c in screening_cells(profile, seeds, study) for s in c.specs]
     trained = run_specs(screen, store, workers, scheduler, device, progress, trainer)
     selected = select_from_store(profile, store, seeds, study)
     full = unique_specs(s for c in full_cells(profile, selected, seeds, study) for s in c.specs)
-    if on_selected is not None:
-        on_selected(full)
-    trained += run_specs(full, store, workers, scheduler, device, progress, trainer)
-    return selected, trained
+    stage, done = full, 0
+    while True:
+        if on_selected is not None:
+            on_selected(stage)
+        trained += run_specs(stage, store, workers, scheduler, device, progress, trainer)
+        later = study.later(profile, store, seeds)
+        if done == len(later):
+            return selected, trained
+        stage, done = later[done], done + 1
 
 
 # --- the section's outputs -------------------------------------------------------------

@@ -54,6 +54,11 @@ def test_notebook_runs_under_papermill(section, results_dir):
         assert "P(best arm) per seed" in shown and "final entropy per seed" in shown
         for stage in ("screen", "full"):
             assert (results_dir / section / "figures" / f"diagnostics_{stage}.png").exists()
+        joint = data["joint"]  # stage 2, every stage of it trained at the quick budget
+        assert len(joint["effects"]) == 19 and len(joint["selected"]) == 3
+        assert joint["fresh_seeds"] == [100, 101] and joint["confirm"]
+        assert "Main effects and two-way interactions" in shown
+        assert (results_dir / section / "figures" / "factorial_effects.png").exists()
         return
     assert data["profile"] == "quick" and data["budget"] == {"episodes": 20, "max_steps": 40}
     assert set(data["figures"]) >= EXPECTED_FIGURES[section]
