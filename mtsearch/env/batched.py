@@ -212,6 +212,13 @@ class BatchedSearchEnv:
             yawed=np.zeros((3, n, n_batch)),
             moved=np.zeros((K.N_MOVED, n_batch)),
         )
+        self._obs_shape = (n_batch, n, K.observation_dim(n))
+        self._all = np.ones(n_batch, dtype=np.bool_)
+        self._started = False
+        self._link()
+
+    def _link(self) -> None:
+        """The record and the views on the records' arrays (what a pickle leaves out)."""
         # The kernels' handle on the three records: one argument that numba types fast.
         self._record = EnvRecord(self._tables, self._state, self._scratch)
         # Agent state with the batch innermost (kernels.py); agent_pos, heading and contact
@@ -220,10 +227,19 @@ class BatchedSearchEnv:
         self._agent_pos = agents[K.A_X : K.A_Y + 1].transpose(2, 1, 0)
         self._heading = agents[K.A_PHI].T
         self._contact = agents[K.A_CONTACT].T
-        self._obs_shape = (n_batch, n, K.observation_dim(n))
-        self._all = np.ones(n_batch, dtype=np.bool_)
-        self._started = False
         self._unused: tuple[np.ndarray, ...] | None = None  # step_into's unused outputs
+
+    # The StructRef record holds numba memory that cannot be pickled, and a pickled view would
+    # come back as a copy cut off from the state it views; both are rebuilt on the copy's arrays.
+    _LINKED = ("_record", "_agent_pos", "_heading", "_contact", "_unused")
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The plain state: configs, tables, state (RNG states included) and scratch."""
+        return {k: v for k, v in self.__dict__.items() if k not in self._LINKED}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._link()
 
     @staticmethod
     def _configs(config: Any, num_envs: Any) -> list[EnvConfig]:
