@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends import BackendFilter, backend_registry
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
@@ -53,6 +55,55 @@ def render_frame(config: EnvConfig, agent_pos, target_pos, found=None, trails=No
     fig.tight_layout()
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+def can_show() -> bool:
+    """Whether pyplot's backend opens windows: with no display it resolves to Agg, which cannot."""
+    return plt.get_backend().lower() in backend_registry.list_builtin(BackendFilter.INTERACTIVE)
+
+
+class Window:
+    """A pyplot window showing one frame after another (render_mode "human").
+
+    Where pyplot cannot open a window (headless, or a non-interactive backend) show() warns
+    once and draws nothing, so a script written for a desktop still runs on a server.
+    """
+
+    def __init__(self, fps: float) -> None:
+        self.fps = fps
+        self._fig: Figure | None = None
+        self._warned = False
+
+    def show(self, config: EnvConfig, agent_pos, target_pos, found=None, trails=None, title=None):
+        if not can_show():
+            if not self._warned:
+                self._warned = True
+                warnings.warn(
+                    f"render_mode 'human' draws nothing: matplotlib's backend "
+                    f"{plt.get_backend()!r} opens no window (no display?); use 'rgb_array' "
+                    "for frames",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+            return
+        if self._fig is None or not plt.fignum_exists(self._fig.number):
+            self._fig = plt.figure(figsize=(5, 5))
+            self._fig.show()
+        fig = self._fig
+        fig.clear()
+        draw_area(fig.add_subplot(), config, agent_pos, target_pos, found, trails, title)
+        fig.canvas.draw_idle()
+        # Runs the GUI's event loop for one frame's time, so the window repaints.
+        fig.canvas.start_event_loop(1.0 / self.fps)
+
+    def close(self) -> None:
+        if self._fig is not None:
+            plt.close(self._fig)
+            self._fig = None
+
+    def __getstate__(self) -> dict:
+        # A pickled or copied env opens its own window, if it renders at all.
+        return {"fps": self.fps, "_fig": None, "_warned": self._warned}
 
 
 def odor_grid(config: EnvConfig, target=(0.0, 0.0), half_width=25.0, n=201):

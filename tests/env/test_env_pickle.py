@@ -101,3 +101,11 @@ def test_parallel_env_copy_mid_episode_continues_bit_for_bit(how):
         assert data_equivalence(env.step(actions), twin.step(actions))
         assert data_equivalence(env.state(), twin.state())
     assert twin.batched.t[0] == env.batched.t[0] > 0
+
+
+def test_parallel_env_with_a_window_pickles():
+    env = parallel_env(render_mode="human")
+    env.reset()
+    twin = pickle.loads(pickle.dumps(env))
+    assert twin.render_mode == "human" and twin._window is not env._window
+    assert data_equivalence(twin.reset(seed=1), env.reset(seed=1))
