@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from mtsearch.algos.configs import config_class
 from mtsearch.config import EnvConfig
 from mtsearch.validation import check_int
 from mtsearch.version import code_version
@@ -39,17 +40,11 @@ class RunStoreError(ValueError):
     """A store file that is corrupt, foreign or does not match its run."""
 
 
-def _algorithm_config_cls(algo: str) -> type:
-    # Imported here: the algorithms import this module for RunSpec / RunResult.
-    from mtsearch.algos.registry import get_algorithm
-
-    return get_algorithm(algo).config_cls
-
-
 @dataclass(frozen=True, eq=False)
 class RunSpec:
-    """One run. `algo_config` is normalised through the algorithm's config_cls (defaults filled,
-    validated), and integer values of float fields become floats, so equal runs hash equal."""
+    """One run. `algo_config` is normalised through the algorithm's config class
+    (`mtsearch.algos.configs`, which imports no trainer: defaults filled, validated), and
+    integer values of float fields become floats, so equal runs hash equal."""
 
     algo: str
     env: EnvConfig
@@ -71,7 +66,7 @@ class RunSpec:
                 f"RunSpec.algo_config = {self.algo_config!r} is invalid: allowed a mapping"
             )
         env = EnvConfig.from_dict(_floats_of(EnvConfig, self.env.to_dict()))
-        cls = _algorithm_config_cls(self.algo)
+        cls = config_class(self.algo)
         algo_config = _floats_of(cls, cls.from_dict(dict(self.algo_config)).to_dict())
         object.__setattr__(self, "env", env)
         object.__setattr__(self, "algo_config", algo_config)

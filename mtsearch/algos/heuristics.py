@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,20 +19,7 @@ import numpy as np
 from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer, Progress
 from mtsearch.algos.registry import population_specs
 from mtsearch.config import EnvConfig
-from mtsearch.config_mixin import ConfigMixin
 from mtsearch.protocol import EPISODE_KEYS
-from mtsearch.validation import check_int
-
-
-@dataclass(frozen=True)
-class HeuristicConfig(ConfigMixin):
-    checkpoints: int = 51  # paper protocol episodes (one per checkpoint stream)
-    final_episodes: int = 500  # final protocol episodes
-
-    def __post_init__(self) -> None:
-        o = type(self).__name__
-        check_int(o, "checkpoints", self.checkpoints, 1, 100_000)
-        check_int(o, "final_episodes", self.final_episodes, 1)
 
 
 class RandomPolicy:
@@ -230,7 +216,7 @@ class Heuristic(PopulationAlgorithm):
     trainer_cls = HeuristicTrainer
 
     def __init__(self, name: str, make_policy: Callable[[list, list], Any]) -> None:
-        super().__init__(name, HeuristicConfig)
+        super().__init__(name)
         self.make_policy = make_policy
 
     def train(self, specs, device="cpu", progress: Progress = None) -> Iterator:

@@ -20,6 +20,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
+from mtsearch.algos.configs import config_class
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
     PartialStateError,
@@ -353,13 +354,14 @@ class PopulationTrainer:
 
 
 class PopulationAlgorithm:
-    """Registry object of a trainer: its name, config class and population key, and train()."""
+    """Registry object of a trainer: its name, config class (the one configs.CONFIGS names
+    for it) and population key, and train()."""
 
     trainer_cls: ClassVar[type[PopulationTrainer]]
 
-    def __init__(self, name: str, config_cls: type) -> None:
+    def __init__(self, name: str) -> None:
         self.name = name
-        self.config_cls = config_cls
+        self.config_cls = config_class(name)
 
     def config(self, spec) -> Any:
         return self.config_cls.from_dict(dict(spec.algo_config))

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Iterable
 from typing import Any
 
+from mtsearch.algos.configs import resolve
 from mtsearch.validation import fail
 
+# Each name's config class is in configs.CONFIGS, under the same name.
 ALGORITHMS: dict[str, str] = {
     "reinforce-ap": "mtsearch.algos.reinforce:REINFORCE_AP",
     "reinforce": "mtsearch.algos.reinforce:REINFORCE",
@@ -25,10 +26,7 @@ ALGORITHMS: dict[str, str] = {
 
 def get_algorithm(name: str) -> Any:
     """The algorithm object registered under `name` (see docs/architecture.md)."""
-    if not isinstance(name, str) or name not in ALGORITHMS:
-        fail("algorithm", "name", name, "one of " + ", ".join(repr(n) for n in ALGORITHMS))
-    module, _, attr = ALGORITHMS[name].partition(":")
-    return getattr(importlib.import_module(module), attr)
+    return resolve(ALGORITHMS, name)
 
 
 def population_specs(algorithm: Any, specs: Iterable[Any]) -> list[Any]:

@@ -13,7 +13,8 @@ import time
 
 import torch
 
-from mtsearch.algos.mappo import MappoConfig, MappoGreedyPolicy, MappoTrainer
+from mtsearch.algos.mappo import MappoGreedyPolicy, MappoTrainer
+from mtsearch.algos.mappo_config import MappoConfig
 from mtsearch.algos.population import single_thread
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import FINAL_STREAM, run_episodes

@@ -14,8 +14,6 @@ from mtsearch.algos.partial import TrainingDiverged, partial_path
 from mtsearch.algos.reinforce import (
     CURVE_KEYS,
     DIAGNOSTIC_KEYS,
-    READING_CHOICES,
-    ReinforceConfig,
     ReinforceTrainer,
     StackGreedyPolicy,
     centre_returns,
@@ -23,6 +21,7 @@ from mtsearch.algos.reinforce import (
     reinforce_loss,
     score_log_prob,
 )
+from mtsearch.algos.reinforce_config import READING_CHOICES, ReinforceConfig
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import FINAL_STREAM, record_trajectory, run_episodes
 from mtsearch.runs import RunSpec

@@ -10,13 +10,12 @@ from mtsearch.algos import get_algorithm
 from mtsearch.algos.optim import StackedRMSprop
 from mtsearch.algos.policy import PolicyStack
 from mtsearch.algos.reinforce import (
-    PlainReinforceConfig,
-    ReinforceConfig,
     ReinforceTrainer,
     discounted_returns,
     mixed_log_prob,
     reinforce_loss,
 )
+from mtsearch.algos.reinforce_config import PlainReinforceConfig, ReinforceConfig
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
 

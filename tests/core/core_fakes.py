@@ -97,7 +97,7 @@ def install(monkeypatch, algorithms: dict[str, Any] | None = None) -> dict[str, 
             raise ValueError(f"algo = {name!r} is invalid: allowed one of {', '.join(algos)}")
         return algos[name]
 
-    monkeypatch.setattr(mtsearch.runs, "_algorithm_config_cls", lambda n: lookup(n).config_cls)
+    monkeypatch.setattr(mtsearch.runs, "config_class", lambda n: lookup(n).config_cls)
     try:
         import mtsearch.cli
     except ImportError:

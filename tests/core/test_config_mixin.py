@@ -2,10 +2,10 @@
 
 import pytest
 
-from mtsearch.algos.heuristics import HeuristicConfig
-from mtsearch.algos.mappo import MappoConfig
+from mtsearch.algos.heuristics_config import HeuristicConfig
+from mtsearch.algos.mappo_config import MappoConfig
 from mtsearch.algos.marl.config import MavenConfig, QConfig, QMixConfig, QTranConfig
-from mtsearch.algos.reinforce import PlainReinforceConfig, ReinforceConfig
+from mtsearch.algos.reinforce_config import PlainReinforceConfig, ReinforceConfig
 from mtsearch.config import EnvConfig
 from mtsearch.config_mixin import ConfigMixin
 

@@ -13,7 +13,7 @@ from mtsearch.config import EnvConfig
 from mtsearch.runs import RUN_FORMAT, RunResult, RunSpec, RunStore, RunStoreError
 
 ROOT = Path(__file__).resolve().parents[2]
-REAL_CONFIG_CLS = runs._algorithm_config_cls
+REAL_CONFIG_CLASS = runs.config_class
 
 
 @pytest.fixture(autouse=True)
@@ -81,7 +81,7 @@ def test_different_runs_hash_differently(monkeypatch, other):
 def test_key_is_stable_across_processes():
     script = (
         "import sys; sys.path.insert(0, 'tests/core'); import core_fakes, mtsearch.runs as r\n"
-        "r._algorithm_config_cls = lambda a: core_fakes.FakeConfig\n"
+        "r.config_class = lambda a: core_fakes.FakeConfig\n"
         "from mtsearch.config import EnvConfig\n"
         "print(r.RunSpec('fake', EnvConfig(n_targets=5), {'omega2': 0.9}, 0).key)\n"
     )
@@ -293,7 +293,7 @@ def test_stored_files_get_normal_permissions(tmp_path):
 
 
 def test_real_registry_fills_defaults_and_hashes_equal_in_another_process(monkeypatch):
-    monkeypatch.setattr(runs, "_algorithm_config_cls", REAL_CONFIG_CLS)
+    monkeypatch.setattr(runs, "config_class", REAL_CONFIG_CLASS)
     from mtsearch.algos.registry import get_algorithm
 
     spec = RunSpec("reinforce-ap", EnvConfig(), {"omega2": 0.9}, 4)
@@ -308,3 +308,31 @@ def test_real_registry_fills_defaults_and_hashes_equal_in_another_process(monkey
     out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == spec.key
+
+
+def test_the_store_decodes_every_config_without_importing_a_trainer():
+    """RunSpec normalises algo_config through mtsearch.algos.configs, below the trainers: a spec
+    of every algorithm is built, in a fresh process, with no trainer module (nor torch) loaded."""
+    script = (
+        "import sys\n"
+        "from mtsearch.config import EnvConfig\n"
+        "from mtsearch.runs import RunSpec\n"
+        "from mtsearch.algos.configs import CONFIGS\n"
+        "from mtsearch.algos.registry import ALGORITHMS\n"
+        "for name in CONFIGS: RunSpec(name, EnvConfig(), {}, 0)\n"
+        "trainers = {path.partition(':')[0] for path in ALGORITHMS.values()}\n"
+        "trainers |= {'mtsearch.algos.population', 'mtsearch.algos.marl.trainer', 'torch'}\n"
+        "print(sorted(trainers & set(sys.modules)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_every_algorithm_has_its_config_under_the_same_name():
+    from mtsearch.algos.configs import CONFIGS, config_class
+    from mtsearch.algos.registry import ALGORITHMS, get_algorithm
+
+    assert list(CONFIGS) == list(ALGORITHMS)  # the same names, listed alike in errors
+    for name in CONFIGS:
+        assert get_algorithm(name).config_cls is config_class(name)

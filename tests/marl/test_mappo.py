@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from mtsearch.algos.mappo import MappoConfig, ValueNorm, gae
+from mtsearch.algos.mappo import ValueNorm, gae
+from mtsearch.algos.mappo_config import MappoConfig
 from mtsearch.algos.partial import partial_path
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.config import EnvConfig

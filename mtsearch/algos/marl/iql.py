@@ -1,7 +1,6 @@
 """IQL (Tampuu et al. 2017): independent Q-learners on the team reward, no mixer."""
 
-from mtsearch.algos.marl.config import QConfig
 from mtsearch.algos.marl.mixers import NoMixer
 from mtsearch.algos.marl.trainer import QAlgorithm
 
-ALGORITHM = QAlgorithm("iql", QConfig, NoMixer)
+ALGORITHM = QAlgorithm("iql", NoMixer)

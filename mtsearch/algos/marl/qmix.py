@@ -1,7 +1,6 @@
 """QMIX (Rashid et al. 2018/2020): monotonic hypernetwork mixer over the global state."""
 
-from mtsearch.algos.marl.config import QMixConfig
 from mtsearch.algos.marl.mixers import QMixer
 from mtsearch.algos.marl.trainer import QAlgorithm
 
-ALGORITHM = QAlgorithm("qmix", QMixConfig, QMixer)
+ALGORITHM = QAlgorithm("qmix", QMixer)

@@ -17,7 +17,6 @@ import numpy as np
 import torch
 
 from mtsearch.algos.marl.buffer import EpisodeBuffer
-from mtsearch.algos.marl.config import QConfig
 from mtsearch.algos.marl.controller import env_gamma, epsilon_at
 from mtsearch.algos.marl.learner import QLearner
 from mtsearch.algos.partial import CHECKPOINT_EVERY, buffer_dir
@@ -296,12 +295,12 @@ class QTrainer(PopulationTrainer):
 
 
 class QAlgorithm(PopulationAlgorithm):
-    """Registry object of one value-based baseline: a mixer class and a config class."""
+    """Registry object of one value-based baseline: its mixer class."""
 
     trainer_cls = QTrainer
 
-    def __init__(self, name: str, config_cls: type[QConfig], mixer_cls: type, noise: bool = False):
-        super().__init__(name, config_cls)
+    def __init__(self, name: str, mixer_cls: type, noise: bool = False):
+        super().__init__(name)
         self.mixer_cls = mixer_cls
         self.noise = noise
 
