@@ -87,7 +87,7 @@ def fake_episodes(seed: int, n: int, n_targets: int) -> dict[str, np.ndarray]:
 
 
 def install(monkeypatch, algorithms: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Make `mtsearch.runs` (and the CLI) see only the fake algorithms."""
+    """Make `mtsearch.runs` (and the CLI's train command) see only the fake algorithms."""
     import mtsearch.runs
 
     algos = algorithms or {"fake": FakeAlgorithm("fake")}
@@ -99,11 +99,12 @@ def install(monkeypatch, algorithms: dict[str, Any] | None = None) -> dict[str, 
 
     monkeypatch.setattr(mtsearch.runs, "config_class", lambda n: lookup(n).config_cls)
     try:
-        import mtsearch.cli
+        import mtsearch.cli.train as train
     except ImportError:
         return algos
-    monkeypatch.setattr(mtsearch.cli, "get_algorithm", lookup)
-    monkeypatch.setattr(mtsearch.cli, "algorithm_names", lambda: tuple(algos))
+    monkeypatch.setattr(train, "get_algorithm", lookup)
+    monkeypatch.setattr(train, "config_class", lambda n: lookup(n).config_cls)
+    monkeypatch.setattr(train, "algorithm_names", lambda: tuple(algos))
     return algos
 
 

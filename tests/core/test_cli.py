@@ -33,13 +33,13 @@ def train(tmp_path, capsys, *flags):
     [("3", [3]), ("0-4", [0, 1, 2, 3, 4]), ("0,2,5", [0, 2, 5]), ("0-2, 7", [0, 1, 2, 7])],
 )
 def test_parse_seeds(text, seeds):
-    assert cli.parse_seeds(text) == seeds
+    assert cli.train.parse_seeds(text) == seeds
 
 
 @pytest.mark.parametrize("text", ["", "a", "3-1", "1,1", "-1", "0-2,2", "1.5"])
 def test_parse_seeds_rejects(text):
     with pytest.raises(ValueError, match="invalid"):
-        cli.parse_seeds(text)
+        cli.train.parse_seeds(text)
 
 
 def test_train_stores_one_run_per_seed_and_prints_the_table(tmp_path, capsys, fake):
@@ -227,6 +227,23 @@ def test_module_entry_point_reports_bad_flags_without_traceback(tmp_path):
     assert "argument --omega2: 2.0 is invalid" in out.stderr and "Traceback" not in out.stderr
 
 
+def test_train_help_imports_no_trainer():
+    """The flags of an algorithm come from its config module alone (mtsearch.algos.configs)."""
+    script = (
+        "import sys\n"
+        "from mtsearch.cli import main\n"
+        "try:\n"
+        "    main(['train', '--algo', 'qmix', '--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "loaded = {'torch', 'mtsearch.algos.population', 'mtsearch.algos.marl.qmix'}\n"
+        "print(sorted(loaded & set(sys.modules)), file=sys.stderr)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0 and "--mixing-embed-dim" in out.stdout, out.stderr
+    assert out.stderr.strip() == "[]"
+
+
 @pytest.mark.slow
 def test_real_training_end_to_end_then_skip(tmp_path):
     argv = [sys.executable, "-m", "mtsearch", "train", "--algo", "reinforce-ap"]
@@ -304,7 +321,7 @@ def test_usable_devices_pass(monkeypatch):
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
-    assert [cli._device(d) for d in ("cpu", "cuda", "cuda:1")] == ["cpu", "cuda", "cuda:1"]
+    assert [cli.checks.device(d) for d in ("cpu", "cuda", "cuda:1")] == ["cpu", "cuda", "cuda:1"]
 
 
 def closed_loopback_port() -> int:
@@ -345,7 +362,7 @@ def test_listening_scheduler_passes_the_check(capsys):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         s.listen()
-        cli._check_scheduler(parser, f"tcp://127.0.0.1:{s.getsockname()[1]}")
+        cli.checks.check_scheduler(parser, f"tcp://127.0.0.1:{s.getsockname()[1]}")
 
 
 def test_reproduce_checks_its_scheduler_before_the_pipeline(monkeypatch, capsys):
@@ -430,10 +447,10 @@ def test_reinforce_episodes_flag_alone_says_to_lower_checkpoints(tmp_path, capsy
 
 
 def test_needs_phrases_the_bound_the_default_missed():
-    assert cli._needs("an integer in [2, 6]", "51") == "at most 6"
-    assert cli._needs("an integer in [2, 6]", "1") == "at least 2"
-    assert cli._needs("an integer >= 50", "3") == "at least 50"
-    assert cli._needs("one of 'a', 'b'", "'c'") == "to be one of 'a', 'b'"
+    assert cli.flags._needs("an integer in [2, 6]", "51") == "at most 6"
+    assert cli.flags._needs("an integer in [2, 6]", "1") == "at least 2"
+    assert cli.flags._needs("an integer >= 50", "3") == "at least 50"
+    assert cli.flags._needs("one of 'a', 'b'", "'c'") == "to be one of 'a', 'b'"
 
 
 def help_blocks(argv, capsys, monkeypatch) -> dict[str, str]:
@@ -458,7 +475,7 @@ def help_blocks(argv, capsys, monkeypatch) -> dict[str, str]:
 @pytest.mark.parametrize("argv", [["train"], ["train", "--algo", "qmix"], ["reproduce"], ["show"]])
 def test_help_shows_every_default_and_every_choice(argv, capsys, monkeypatch):
     blocks = help_blocks(argv, capsys, monkeypatch)
-    parser = cli.build_parser(cli._algo_in(argv), with_reproduce=argv[0] == "reproduce")
+    parser = cli.build_parser(cli.train.algo_in(argv), with_reproduce=argv[0] == "reproduce")
     sub = parser._subparsers._group_actions[0].choices[argv[0]]
     assert len(blocks) == len([a for a in sub._actions if a.option_strings]) > 1
     for flag, text in blocks.items():
@@ -523,7 +540,7 @@ def test_show_explains_every_metric_column(tmp_path, capsys, two_algos):
 def test_show_table_fits_the_width(tmp_path, capsys, two_algos, width):
     store_two_algos(tmp_path, capsys)
     results = list(RunStore(tmp_path).iter_results())
-    text = cli.format_table(results, width=width)
+    text = cli.table.format_table(results, width=width)
     assert max(len(line) for line in text.splitlines()) <= width
     for column in ("succ%", "J*", "t_ms"):
         assert column in text.split("\n\n")[0]
@@ -532,9 +549,9 @@ def test_show_table_fits_the_width(tmp_path, capsys, two_algos, width):
 def test_show_uses_the_terminal_width_on_a_tty(monkeypatch):
     monkeypatch.setattr(sys.stdout, "isatty", lambda: True, raising=False)
     monkeypatch.setenv("COLUMNS", "72")
-    assert cli._terminal_width() == 72
+    assert cli.table.terminal_width() == 72
     monkeypatch.setattr(sys.stdout, "isatty", lambda: False, raising=False)
-    assert cli._terminal_width() == 100
+    assert cli.table.terminal_width() == 100
 
 
 def test_show_csv_and_json_give_one_full_record_per_run(tmp_path, capsys, two_algos):

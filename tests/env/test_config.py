@@ -130,7 +130,7 @@ def test_boundary_left_out_of_to_dict_at_its_default():
 
 
 def test_cli_boundary_flag_lists_the_rules_and_rejects_a_bad_one(capsys):
-    parser = cli.build_parser(cli._algo_in(["train"]))
+    parser = cli.build_parser(cli.train.algo_in(["train"]))
     train = parser._subparsers._group_actions[0].choices["train"]
     text = " ".join(train.format_help().split())
     assert "--boundary {clip,once,reflect} one of clip, once, reflect; default clip" in text
