@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from mtsearch.algos import get_algorithm
-from mtsearch.algos.reinforce import CURVE_KEYS, ReinforceConfig, ReinforceTrainer
+from mtsearch.algos.reinforce import CURVE_KEYS, ReinforceTrainer
+from mtsearch.algos.reinforce_config import ReinforceConfig
 from mtsearch.config import EnvConfig
 from mtsearch.numerics import cpu_family
 from mtsearch.runs import RunSpec

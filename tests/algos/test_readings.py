@@ -19,9 +19,7 @@ from mtsearch.algos.partial import TrainingDiverged, partial_path
 from mtsearch.algos.reinforce import (
     CURVE_KEYS,
     DIAGNOSTIC_KEYS,
-    READING_CHOICES,
     STANDARDISE_EPS,
-    ReinforceConfig,
     ReinforceTrainer,
     StackGreedyPolicy,
     centre_returns,
@@ -31,6 +29,7 @@ from mtsearch.algos.reinforce import (
     shape_returns,
     standardise_returns,
 )
+from mtsearch.algos.reinforce_config import READING_CHOICES, ReinforceConfig
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import FINAL_STREAM, record_trajectory, run_episodes
 from mtsearch.runs import RunSpec

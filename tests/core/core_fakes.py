@@ -87,7 +87,7 @@ def fake_episodes(seed: int, n: int, n_targets: int) -> dict[str, np.ndarray]:
 
 
 def install(monkeypatch, algorithms: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Make `mtsearch.runs` (and the CLI) see only the fake algorithms."""
+    """Make `mtsearch.runs` (and the CLI's train command) see only the fake algorithms."""
     import mtsearch.runs
 
     algos = algorithms or {"fake": FakeAlgorithm("fake")}
@@ -97,13 +97,14 @@ def install(monkeypatch, algorithms: dict[str, Any] | None = None) -> dict[str, 
             raise ValueError(f"algo = {name!r} is invalid: allowed one of {', '.join(algos)}")
         return algos[name]
 
-    monkeypatch.setattr(mtsearch.runs, "_algorithm_config_cls", lambda n: lookup(n).config_cls)
+    monkeypatch.setattr(mtsearch.runs, "config_class", lambda n: lookup(n).config_cls)
     try:
-        import mtsearch.cli
+        import mtsearch.cli.train as train
     except ImportError:
         return algos
-    monkeypatch.setattr(mtsearch.cli, "get_algorithm", lookup)
-    monkeypatch.setattr(mtsearch.cli, "algorithm_names", lambda: tuple(algos))
+    monkeypatch.setattr(train, "get_algorithm", lookup)
+    monkeypatch.setattr(train, "config_class", lambda n: lookup(n).config_cls)
+    monkeypatch.setattr(train, "algorithm_names", lambda: tuple(algos))
     return algos
 
 
