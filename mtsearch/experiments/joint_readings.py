@@ -387,7 +387,7 @@ def plot_effects(data: Mapping[str, Any] | None, path):
     labels = [e["effect"] for e in effects]
     y = np.arange(len(labels))[::-1]
     fig, axes = plt.subplots(1, 2, figsize=(12, 0.32 * len(labels) + 1.5), sharey=True)
-    for ax, metric, unit in zip(axes, ("succ", "D"), ("points", ""), strict=True):
+    for ax, metric, unit in zip(axes, ("succ", "D"), (" (points)", ""), strict=True):
         v = np.array([e[metric]["value"] for e in effects])
         lo = np.array([e[metric]["lo"] for e in effects])
         hi = np.array([e[metric]["hi"] for e in effects])
@@ -397,7 +397,7 @@ def plot_effects(data: Mapping[str, Any] | None, path):
                 v[sel], y[sel], xerr=[v[sel] - lo[sel], hi[sel] - v[sel]], fmt="o", color=colour
             )
         ax.axvline(0.0, color="grey", lw=0.8)
-        ax.set_xlabel(f"effect on {metric} {unit}".strip())
+        ax.set_xlabel(f"effect on {metric}{unit}")
     axes[0].set_yticks(y, labels, fontsize=8)
     fig.suptitle(
         "Table 3 configuration, factorial screen: main effects (blue) and two-way "
