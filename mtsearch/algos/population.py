@@ -209,7 +209,15 @@ class PopulationTrainer:
 
     def train(self) -> None:
         with self.threads():
+            self._warm_up()
             self._train()
+
+    def _warm_up(self) -> None:
+        """One untimed greedy episode per run, thrown away: numba compiles the env's and the
+        policy's kernels on their first call, which would otherwise be timed as part of the
+        first protocol's episodes (its wall_ms). A fresh policy plays it and episodes are
+        keyed on their stream, so no other number changes."""
+        self._evaluate(self._policy(range(self.k)), CHECKPOINT_STREAM, 1, range(self.k))
 
     def _train(self) -> None:
         start = time.perf_counter()

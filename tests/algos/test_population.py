@@ -1,4 +1,7 @@
-"""A run trained inside a population gives the numbers it gives alone (bit for bit)."""
+"""The population base: a run trained inside a population gives the numbers it gives alone
+(bit for bit), and its protocols time episodes, not compilation."""
+
+import time
 
 import numpy as np
 
@@ -36,3 +39,30 @@ def test_population_equals_alone():
                         getattr(pop, group)[key], v, err_msg=f"{spec.seed} {group}/{key}"
                     )
         assert pop.metrics["paper"]["succ"] == alone.metrics["paper"]["succ"]
+
+
+def test_protocol_timings_leave_out_the_first_call(monkeypatch):
+    """The first act() of a process is slow (numba compiles): no protocol episode times it."""
+    from mtsearch.algos import heuristics
+
+    first_call_s = 0.4
+    calls = []
+    act = heuristics.RandomPolicy.act
+
+    def compiling_act(self, obs, active):
+        if not calls:
+            time.sleep(first_call_s)
+        calls.append(1)
+        return act(self, obs, active)
+
+    monkeypatch.setattr(heuristics.RandomPolicy, "act", compiling_act)
+    env = EnvConfig(n_agents=2, n_targets=2, max_steps=10)
+    budget = {"checkpoints": 3, "final_episodes": 2}
+    specs = [RunSpec("random", env, budget, s) for s in (0, 1)]
+    results = list(get_algorithm("random").train(specs))
+    assert calls
+    for r in results:
+        # a 10-step episode takes well under a millisecond; timed, the sleep would add 200 ms
+        # to each of the first checkpoint's two episodes
+        for group in (r.checkpoints, r.final_episodes):
+            assert group["wall_ms"].max() < 1000 * first_call_s / 4, group["wall_ms"]
