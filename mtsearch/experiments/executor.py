@@ -23,7 +23,10 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any
 
-from tqdm.auto import tqdm
+# The terminal bar, not tqdm.auto: the bars are drawn by the command line only (the notebooks
+# train without one), and tqdm.auto imported in a notebook kernel without ipywidgets writes a
+# TqdmWarning to every executed notebook that imports this module.
+from tqdm import tqdm
 
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,

@@ -6,6 +6,8 @@ import nbformat
 import papermill
 import pytest
 
+from tests.notebook_checks import stray_outputs
+
 NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "04_algorithm.ipynb"
 FIGURES = ("eq21_frequencies", "beta_trace", "training_curves", "diagnostics")
 
@@ -28,8 +30,7 @@ def test_notebook_04_runs_and_saves_figures(tmp_path):
     )
     nb = nbformat.read(out, as_version=4)
     assert nb.metadata["papermill"]["parameters"]["seeds"] == [3]
-    errors = [o for c in nb.cells for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    assert not stray_outputs(nb)
     for name in FIGURES:
         path = tmp_path / "results" / "04_algorithm" / "figures" / f"{name}.png"
         assert path.stat().st_size > 5000

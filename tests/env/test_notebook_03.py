@@ -6,6 +6,8 @@ import nbformat
 import papermill
 import pytest
 
+from tests.notebook_checks import stray_outputs
+
 NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "03_model.ipynb"
 FIGURES = ("odor_avoidance", "start_layouts", "random_trajectory")
 
@@ -23,8 +25,7 @@ def test_notebook_03_runs_and_saves_figures(tmp_path):
     )
     nb = nbformat.read(out, as_version=4)
     assert nb.metadata["papermill"]["parameters"]["seed"] == 1
-    errors = [o for c in nb.cells for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    assert not stray_outputs(nb)
     for name in FIGURES:
         path = tmp_path / "results" / "03_model" / "figures" / f"{name}.png"
         assert path.stat().st_size > 5000

@@ -1,4 +1,5 @@
-"""Every §5 notebook executes under papermill with profile quick and writes its outputs."""
+"""Every §5 notebook executes under papermill with profile quick, writes its outputs and
+holds no stderr or error output."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 
 from mtsearch.experiments.grids import NOTEBOOKS
 from mtsearch.experiments.reproduce import execute_notebook
+from tests.notebook_checks import stray_outputs
 
 EXPECTED_FIGURES = {
     "5.2.1": {"fig8", "fig9"},
@@ -32,14 +34,7 @@ def test_notebook_runs_under_papermill(section, results_dir):
     out = execute_notebook(section, results_dir, params)
     nb = nbformat.read(out, as_version=4)
     assert nb.metadata["papermill"]["parameters"]["profile"] == "quick"
-    errors = [
-        o
-        for c in nb.cells
-        if c.cell_type == "code"
-        for o in c.get("outputs", [])
-        if o.output_type == "error"
-    ]
-    assert not errors
+    assert not stray_outputs(nb)
     shown = "".join(
         o.get("data", {}).get("text/markdown", "") for c in nb.cells for o in c.get("outputs", [])
     )
