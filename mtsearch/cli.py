@@ -608,6 +608,7 @@ def _train_specs(algorithm: Any, todo: list[RunSpec], store: RunStore, args) -> 
     """In process: save each run as its trainer yields it. With workers or a scheduler: the
     pipeline's executor (mtsearch.experiments.executor), which saves each finished task."""
     from mtsearch.algos.partial import discard_partial
+    from mtsearch.experiments.claims import TaskClaims
     from mtsearch.experiments.executor import (
         ExecutorError,
         TrainingProgress,
@@ -623,16 +624,18 @@ def _train_specs(algorithm: Any, todo: list[RunSpec], store: RunStore, args) -> 
     try:
         if args.workers == 1 and local:
             resume = resume_options(algorithm, partial_dir(store))
-            for population in _populations(algorithm, todo):
-                results = algorithm.train(
-                    population, device=args.device, progress=progress, **resume
-                )
-                if resume:
-                    # Saved together: a rerun then finds the same population and resumes it.
-                    results = list(results)
-                for result in results:
-                    _save(store, result, progress)
-                discard_partial(partial_dir(store), [s.key for s in population])
+            claims = TaskClaims(store, _populations(algorithm, todo))
+            for population, claim in claims.in_turn():
+                with claim:
+                    results = algorithm.train(
+                        population, device=args.device, progress=progress, **resume
+                    )
+                    if resume:
+                        # Saved together: a rerun then finds the same population and resumes it.
+                        results = list(results)
+                    for result in results:
+                        _save(store, result, progress)
+                    discard_partial(partial_dir(store), [s.key for s in population])
         else:
             try:
                 run_specs(

@@ -17,7 +17,7 @@ import os
 import tempfile
 import types
 import typing
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from mtsearch.config import EnvConfig
+from mtsearch.locks import LockSet, LockTaken
 from mtsearch.validation import check_int
 from mtsearch.version import code_version
 
@@ -35,8 +36,18 @@ KEY_HEX = 16
 ARRAY_GROUPS = ("curves", "checkpoints", "final_episodes", "trajectory", "weights")
 
 
+# What differs between two trainings of one spec on one code version: times, not results.
+TIMING_FIELDS = ("wall_time_s", "episodes_per_s")  # of the header
+TIMING_METRIC = "avg_time_ms"  # of every protocol's metrics
+TIMING_ARRAY = "wall_ms"  # of every array group
+
+
 class RunStoreError(ValueError):
     """A store file that is corrupt, foreign or does not match its run."""
+
+
+class RunTaken(RunStoreError):
+    """Another process holds the lock of a run: it is training it."""
 
 
 def _algorithm_config_cls(algo: str) -> type:
@@ -247,11 +258,26 @@ class RunStore:
             return []
         return sorted(p for p in self.root.glob("*.json") if not p.name.startswith("."))
 
+    def lock_path(self, spec: RunSpec) -> Path:
+        """The file a process holds while it trains the run; hidden, and gone once let go."""
+        return self.root / f".{spec.name}.lock"
+
+    def claim(self, specs: Iterable[RunSpec]) -> LockSet:
+        """Lock these runs for this process while it trains and stores them (release the
+        returned LockSet, or use it as a with block); raises RunTaken naming the process
+        that holds one of them. A holder that died holds nothing (mtsearch.locks)."""
+        try:
+            return LockSet(self.lock_path(spec) for spec in specs)
+        except LockTaken as taken:
+            name = taken.path.name[1 : -len(".lock")]
+            raise RunTaken(f"run {name} is being trained by {taken.holder}") from None
+
     def save(self, result: RunResult, overwrite: bool = False) -> Path:
         """Store a run; returns its json path.
 
-        A run already stored is left alone when identical; anything else under its name (a
-        different result, a corrupt or foreign file) raises RunStoreError unless overwrite.
+        A run already stored is left alone when equal but for its timings (two trainings of
+        one spec); anything else under its name (a different result, a corrupt or foreign
+        file) raises RunStoreError unless overwrite.
         """
         spec = result.spec
         if not isinstance(spec, RunSpec):
@@ -259,22 +285,26 @@ class RunStore:
         arrays = _flatten_arrays(result)
         npz_bytes = _npz_bytes(arrays)
         digest = hashlib.sha256(npz_bytes).hexdigest()
-        text = json.dumps(self._header(result, digest), indent=1, sort_keys=True) + "\n"
+        header = self._header(result, digest)
+        text = json.dumps(header, indent=1, sort_keys=True) + "\n"
         path = self.json_path(spec)
         if path.exists() and not overwrite:
             try:
-                self._read_header(path, expect=spec)
-                same = path.read_text() == text
+                stored = self._read_header(path, expect=spec)
+                same = path.read_text() == text or (
+                    _untimed_header(stored) == _untimed_header(header)
+                    and _same_untimed_arrays(self._arrays(path.with_suffix(".npz")), arrays)
+                )
             except (OSError, RunStoreError) as err:
                 raise RunStoreError(
                     f"{path}: a corrupt or foreign file is in the way of run {spec.name} "
-                    f"({err}); remove it or save with overwrite=True"
+                    f"({err}); remove it (its .json and .npz) to store this run"
                 ) from err
             if same:
                 return path
             raise RunStoreError(
-                f"{path}: run {spec.name} is already stored with different contents; "
-                "save with overwrite=True to replace it"
+                f"{path}: run {spec.name} is already stored with other results (not only "
+                "other timings); remove its .json and .npz to store this one instead"
             )
         self.root.mkdir(parents=True, exist_ok=True)
         _atomic_write(self.npz_path(spec), npz_bytes)
@@ -341,11 +371,7 @@ class RunStore:
         if header is None:
             header = self._read_header(path, expect=expect)
         npz = path.with_suffix(".npz")
-        try:
-            with np.load(npz, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError, EOFError) as err:
-            raise RunStoreError(f"{npz}: unreadable array file ({err})") from err
+        arrays = self._arrays(npz)
         groups: dict[str, dict[str, np.ndarray]] = {g: {} for g in ARRAY_GROUPS}
         for k, v in arrays.items():
             group, _, name = k.partition("/")
@@ -360,6 +386,37 @@ class RunStore:
             code_version=header.get("code_version", {}),
             **groups,
         )
+
+    @staticmethod
+    def _arrays(npz: Path) -> dict[str, np.ndarray]:
+        try:
+            with np.load(npz, allow_pickle=False) as data:
+                return {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError) as err:
+            raise RunStoreError(f"{npz}: unreadable array file ({err})") from err
+
+
+def _untimed_header(header: Mapping[str, Any]) -> dict[str, Any]:
+    """A run file's header without its timings and its npz digest (which covers them)."""
+    out = {k: v for k, v in header.items() if k not in (*TIMING_FIELDS, "npz", "_spec")}
+    out["metrics"] = {
+        protocol: {k: v for k, v in values.items() if k != TIMING_METRIC}
+        for protocol, values in header["metrics"].items()
+    }
+    return out
+
+
+def _same_untimed_arrays(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> bool:
+    """Same names, dtypes and values (NaN equal to NaN), the wall_ms arrays aside."""
+    keys = {k for k in a if k.partition("/")[2] != TIMING_ARRAY}
+    if keys != {k for k in b if k.partition("/")[2] != TIMING_ARRAY}:
+        return False
+    return all(
+        a[k].dtype == b[k].dtype
+        and a[k].shape == b[k].shape
+        and np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind in "fc")
+        for k in keys
+    )
 
 
 def _flatten_arrays(result: RunResult) -> dict[str, np.ndarray]:

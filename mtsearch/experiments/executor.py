@@ -36,6 +36,7 @@ from mtsearch.algos.partial import (
 )
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.alloc import reuse_freed_memory
+from mtsearch.experiments.claims import TaskClaims
 from mtsearch.runs import RunResult, RunSpec, RunStore
 from mtsearch.validation import check_int, fail
 
@@ -246,6 +247,9 @@ def run_specs(
 ) -> list[RunSpec]:
     """Train every spec the store lacks and save each result; returns the specs trained.
 
+    A task whose runs another process is training (their locks in the store, see
+    mtsearch.experiments.claims) waits until that process lets go, while the others train;
+    the runs it stored meanwhile are not trained again, nor returned.
     progress(n) receives run-episodes as workers report them (in-process and pool) or a task's
     whole budget when it finishes (Dask).
     """
@@ -261,15 +265,15 @@ def run_specs(
         trainer = functools.partial(train_population, checkpoint_dir=partial_dir(store))
     address = scheduler_address(scheduler)
     if address is not None:
-        failures = _run_dask(todo, store, address, device, progress, trainer)
+        failures, elsewhere = _run_dask(todo, store, address, device, progress, trainer)
     elif workers == 1:
-        failures = _run_inline(todo, store, device, progress, trainer)
+        failures, elsewhere = _run_inline(todo, store, device, progress, trainer)
     else:
-        failures = _run_pool(todo, store, workers, device, progress, trainer)
+        failures, elsewhere = _run_pool(todo, store, workers, device, progress, trainer)
     if failures:
         lines = [f"{', '.join(s.name for s in task)}: {err!r}" for task, err in failures]
         raise ExecutorError(f"{len(failures)} task(s) failed:\n" + "\n".join(lines))
-    return todo
+    return [s for s in todo if s.key not in elsewhere]
 
 
 def _save(store: RunStore, task: Sequence[RunSpec], results: Sequence[RunResult]) -> None:
@@ -291,43 +295,53 @@ def _episodes(task: Sequence[RunSpec]) -> int:
 
 def _run_inline(todo, store, device, progress, trainer):
     failures = []
-    for task in plan_tasks(todo, 1, partial_dir(store)):
-        try:
-            results = list(trainer(task, device=device, progress=progress))
-        except Exception as err:  # noqa: BLE001 - the other tasks still run; reported at the end
-            failures.append((task, err))
-            continue
-        _save(store, task, results)
-    return failures
+    claims = TaskClaims(store, plan_tasks(todo, 1, partial_dir(store)))
+    for task, claim in claims.in_turn():
+        with claim:
+            try:
+                results = list(trainer(task, device=device, progress=progress))
+            except Exception as err:  # noqa: BLE001 - the other tasks still run; reported at the end
+                failures.append((task, err))
+                continue
+            _save(store, task, results)
+    return failures, claims.elsewhere
 
 
 def _run_pool(todo, store, workers, device, progress, trainer):
     tasks = plan_tasks(todo, workers, partial_dir(store))
+    claims = TaskClaims(store, tasks)
+    slots = min(workers, len(tasks))
     ctx = multiprocessing.get_context("spawn")
     failures = []
     with ctx.Manager() as manager:
         q = manager.Queue() if progress is not None else None
-        pool = ProcessPoolExecutor(
-            max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=prepare_worker
-        )
+        pool = ProcessPoolExecutor(max_workers=slots, mp_context=ctx, initializer=prepare_worker)
+        running: dict[Future, tuple[list[RunSpec], Any]] = {}
         try:
-            futures: dict[Future, list[RunSpec]] = {
-                pool.submit(run_task, t, device, trainer, q): t for t in tasks
-            }
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            while claims or running:
+                # A task is claimed when a worker is free for it, so a second process on this
+                # store takes the tasks this one has not started.
+                while len(running) < slots and (taken := claims.take()) is not None:
+                    running[pool.submit(run_task, taken[0], device, trainer, q)] = taken
+                if not running:
+                    claims.pause()
+                    continue
+                done, _ = wait(running, timeout=0.25, return_when=FIRST_COMPLETED)
                 _drain(q, progress)
                 for f in done:
-                    err = f.exception()
-                    if err is not None:
-                        failures.append((futures[f], err))
-                    else:
-                        _save(store, futures[f], f.result())
+                    task, claim = running.pop(f)
+                    with claim:
+                        err = f.exception()
+                        if err is not None:
+                            failures.append((task, err))
+                        else:
+                            _save(store, task, f.result())
             _drain(q, progress)
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
-    return failures
+            for _, claim in running.values():
+                claim.release()
+    return failures, claims.elsewhere
 
 
 def _drain(q, progress) -> None:
@@ -346,16 +360,30 @@ def _run_dask(todo, store, address, device, progress, trainer):
     failures = []
     with Client(address) as client:
         workers = max(1, sum(client.nthreads().values()))
-        tasks = plan_tasks(todo, workers, partial_dir(store))
-        futures = {
-            client.submit(run_task, t, device, trainer, None, True, pure=False): t for t in tasks
-        }
-        for f in as_completed(futures):
-            task = futures[f]
-            if f.status == "error":
-                failures.append((task, f.exception()))
-                continue
-            _save(store, task, f.result())
-            if progress is not None:
-                progress(_episodes(task))
-    return failures
+        claims = TaskClaims(store, plan_tasks(todo, workers, partial_dir(store)))
+        running: dict[Any, tuple[list[RunSpec], Any]] = {}
+        finished = as_completed()
+        try:
+            while claims or running:
+                # Every task claimed goes to the cluster at once: its scheduler queues them.
+                while (taken := claims.take()) is not None:
+                    f = client.submit(run_task, taken[0], device, trainer, None, True, pure=False)
+                    running[f] = taken
+                    finished.add(f)
+                # While a task is held by another process, look at it again after a pause.
+                done = finished.next_batch(block=not claims) if running else []
+                if not done:
+                    claims.pause()
+                for f in done:
+                    task, claim = running.pop(f)
+                    with claim:
+                        if f.status == "error":
+                            failures.append((task, f.exception()))
+                            continue
+                        _save(store, task, f.result())
+                    if progress is not None:
+                        progress(_episodes(task))
+        finally:
+            for _, claim in running.values():
+                claim.release()
+    return failures, claims.elsewhere

@@ -10,7 +10,7 @@ from core_fakes import FakeAlgorithm, install
 
 import mtsearch.runs as runs
 from mtsearch.config import EnvConfig
-from mtsearch.runs import RUN_FORMAT, RunResult, RunSpec, RunStore, RunStoreError
+from mtsearch.runs import RUN_FORMAT, RunResult, RunSpec, RunStore, RunStoreError, RunTaken
 
 ROOT = Path(__file__).resolve().parents[2]
 REAL_CONFIG_CLS = runs._algorithm_config_cls
@@ -155,11 +155,26 @@ def test_save_is_idempotent_but_never_silently_overwrites(tmp_path):
     store.save(result)
     store.save(result)  # identical: fine
     changed = make_result()
-    changed.wall_time_s = 99.0
-    with pytest.raises(RunStoreError, match="already stored"):
+    changed.metrics["paper"]["succ"] = 99.0
+    with pytest.raises(RunStoreError, match="already stored with other results"):
         store.save(changed)
     store.save(changed, overwrite=True)
-    assert store.load(result.spec).wall_time_s == 99.0
+    assert store.load(result.spec).metrics["paper"]["succ"] == 99.0
+
+
+def test_a_run_trained_twice_differs_in_timings_only_and_saves_as_equal(tmp_path):
+    store = RunStore(tmp_path)
+    path = store.save(make_result())
+    text = path.read_text()
+    again = make_result()
+    again.wall_time_s, again.episodes_per_s = 7.5, 1.25
+    again.metrics["paper"]["avg_time_ms"] = 123.0
+    again.final_episodes["wall_ms"] = again.final_episodes["wall_ms"] + 1.0
+    assert store.save(again) == path
+    assert path.read_text() == text  # the first one stays
+    again.final_episodes["reward"] = again.final_episodes["reward"] + 1.0
+    with pytest.raises(RunStoreError, match="other results"):
+        store.save(again)
 
 
 def test_killed_write_leaves_no_final_or_temp_file(tmp_path, monkeypatch):
@@ -308,3 +323,18 @@ def test_real_registry_fills_defaults_and_hashes_equal_in_another_process(monkey
     out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == spec.key
+
+
+def test_claimed_runs_are_taken_for_other_claims_until_released(tmp_path):
+    store = RunStore(tmp_path)
+    a, b, c = (make_spec(seed=s) for s in range(3))
+    claim = store.claim([a, b])
+    with pytest.raises(RunTaken, match=f"run {b.name} is being trained by pid {os.getpid()} "):
+        store.claim([b, c])
+    store.claim([c]).release()  # the refused claim took nothing
+    claim.release()
+    assert list(tmp_path.iterdir()) == []
+    with store.claim([a, b, c]):
+        assert sorted(tmp_path.iterdir()) == sorted(store.lock_path(s) for s in (a, b, c))
+        assert store.paths() == []  # lock files are no runs
+    assert list(tmp_path.iterdir()) == []

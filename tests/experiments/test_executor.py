@@ -1,12 +1,18 @@
-"""Executor: in process, process pool and a Dask LocalCluster give the same stored runs."""
+"""Executor: in process, process pool and a Dask LocalCluster give the same stored runs, and
+leave a task another process trains to it."""
 
 from __future__ import annotations
 
 import json
+import os
+import re
+import threading
+import time
 
 import pytest
-from exp_fakes import failing_trainer, fake_trainer
+from exp_fakes import failing_trainer, fake_result, fake_trainer
 
+import mtsearch.experiments.claims as claims
 from mtsearch.algos.partial import partial_path, save_partial
 from mtsearch.config import EnvConfig
 from mtsearch.experiments.executor import ExecutorError, plan_tasks, run_specs
@@ -119,3 +125,79 @@ def test_scheduler_addresses_are_checked(tmp_path, monkeypatch):
     assert scheduler_address(None) is None
     with pytest.raises(ValueError, match="tcp://HOST:PORT"):
         run_specs(_specs(1), RunStore(tmp_path), scheduler="http://x:1", trainer=fake_trainer)
+
+
+def _wait_for(condition, what: str, timeout_s: float = 60.0) -> None:
+    end = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < end, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def _in_thread(fn):
+    out = []
+    thread = threading.Thread(target=lambda: out.append(fn()), daemon=True)
+    thread.start()
+    return thread, out
+
+
+@pytest.mark.parametrize("backend", ["inline", "pool", "dask"])
+def test_a_task_another_process_trains_waits_and_trains_here_if_it_stops(
+    tmp_path, monkeypatch, capsys, backend
+):
+    monkeypatch.setattr(claims, "POLL_S", 0.05)
+    store = RunStore(tmp_path / "runs")
+    specs = _specs(2)
+    held = [s for s in specs if s.env.n_targets == 3]  # one task of each plan here
+    free = [s for s in specs if s not in held]
+    # A lock is per open file: this test's own claim stands for another process's.
+    other = store.claim(held)
+    options = {"workers": 2} if backend == "pool" else {}
+    if backend == "dask":
+        distributed = pytest.importorskip("distributed")
+        cluster = distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        )
+        monkeypatch.setenv("MTSEARCH_SCHEDULER", cluster.scheduler_address)
+    try:
+        thread, out = _in_thread(lambda: run_specs(specs, store, trainer=fake_trainer, **options))
+        _wait_for(lambda: all(store.has(s) for s in free), "the free task")
+        time.sleep(0.3)
+        assert thread.is_alive() and not any(store.has(s) for s in held)
+        other.release()  # that process stopped before storing its runs: they train here
+        thread.join(60)
+    finally:
+        if backend == "dask":
+            cluster.close()
+    assert sorted(s.key for s in out[0]) == sorted(s.key for s in specs)
+    assert all(store.has(s) for s in specs) and list(store.root.glob(".*.lock")) == []
+    err = capsys.readouterr().err
+    line = re.compile(
+        rf"^task of 4 runs \(.+\): run (\S+) is being trained by pid {os.getpid()} on .*; "
+        "waiting for it, other tasks first$",
+        re.M,
+    )
+    assert [m.group(1) for m in line.finditer(err)] in [[s.name] for s in held]  # said once
+
+
+def test_runs_another_process_stored_meanwhile_are_not_trained_again(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(claims, "POLL_S", 0.05)
+    store = RunStore(tmp_path / "runs")
+    specs = _specs(2)
+    held = [s for s in specs if s.env.n_targets == 3]
+    trained = []
+
+    def recording(task, **kw):
+        trained.append([s.key for s in task])
+        return fake_trainer(task, **kw)
+
+    other = store.claim(held)
+    thread, out = _in_thread(lambda: run_specs(specs, store, trainer=recording))
+    _wait_for(lambda: len(trained) == 1, "the free task")
+    for s in held:
+        store.save(fake_result(s))
+    other.release()
+    thread.join(60)
+    assert trained == [[s.key for s in specs if s not in held]]
+    assert sorted(s.key for s in out[0]) == sorted(s.key for s in specs if s not in held)
+    assert "stored by another process meanwhile" in capsys.readouterr().err
