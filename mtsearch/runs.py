@@ -50,6 +50,16 @@ class RunTaken(RunStoreError):
     """Another process holds the lock of a run: it is training it."""
 
 
+class WriteError(RunStoreError):
+    """A file of the store (a run, a task's partial state or training log) could not be
+    written, e.g. on a full disk; the message names it."""
+
+
+def cannot_write(path: str | os.PathLike[str], err: OSError, kept: str) -> WriteError:
+    """The one-line error of a failed write: the path, the system's reason, what is kept."""
+    return WriteError(f"{path}: cannot write ({err.strerror or err}); {kept}")
+
+
 def _algorithm_config_cls(algo: str) -> type:
     # Imported here: the algorithms import this module for RunSpec / RunResult.
     from mtsearch.algos.registry import get_algorithm
@@ -441,6 +451,16 @@ def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
+    """Replace `path` with `data` whole or not at all; a failed write (a full disk) is one
+    WriteError naming it, with the file there before left as it was."""
+    try:
+        _replace(path, data)
+    except OSError as err:
+        raise cannot_write(path, err, "the file there before, if any, is unchanged") from None
+    _fsync_dir(path.parent)
+
+
+def _replace(path: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
@@ -456,7 +476,6 @@ def _atomic_write(path: Path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    _fsync_dir(path.parent)
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -9,16 +9,19 @@ run's byte for byte. When TensorBoard is installed the same scalars also go to
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import shutil
+import threading
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
+from mtsearch.runs import WriteError, cannot_write
 from mtsearch.validation import check_int, fail
 
 LOG_DIR = "logs"
@@ -52,7 +55,22 @@ def summary_writer_class() -> type | None:
     # A broken optional install (e.g. a protobuf mismatch) must not stop training either.
     except Exception:
         return None
+    _hush_board_threads()
     return SummaryWriter
+
+
+def _hush_board_threads() -> None:
+    """TensorBoard's writer thread prints a failed write (a full disk) as a traceback, and its
+    writer raises that error again at the next flush, which `_named` makes one line naming
+    the folder: the thread's copy is dropped."""
+    previous = threading.excepthook
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        board = type(args.thread).__module__.startswith("tensorboard.")
+        if not (board and isinstance(args.exc_value, OSError)):
+            previous(args)
+
+    threading.excepthook = hook
 
 
 def _number(x: Any) -> str:
@@ -79,18 +97,23 @@ class TrainingLog:
         check_int("TrainingLog", "first_episode", first_episode, 0)
         self.next_episode = first_episode
         self.header = ",".join(["episode", *self.columns]) + "\n"
+        self.paths = [log_path(checkpoint_dir, m) for m in self.members]
         self.files: list[TextIO] = []
         self.boards: list[Any] = []
-        for member in self.members:
-            path = log_path(checkpoint_dir, member)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self.files.append(self._open(path, first_episode))
+        self.board_dirs: list[Path] = []
+        for path in self.paths:
+            with _named(path):
+                path.parent.mkdir(parents=True, exist_ok=True)
+                self.files.append(self._open(path, first_episode))
         writer_cls = summary_writer_class()
         if writer_cls is not None:
             root = Path(checkpoint_dir) / LOG_DIR / TENSORBOARD_DIR
             # purge_step hides the killed run's events from the resume point on.
             purge = first_episode if first_episode > 0 else None
-            self.boards = [writer_cls(str(root / m), purge_step=purge) for m in self.members]
+            self.board_dirs = [root / m for m in self.members]
+            for folder in self.board_dirs:
+                with _named(folder):
+                    self.boards.append(writer_cls(str(folder), purge_step=purge))
 
     def _open(self, path: Path, first_episode: int) -> TextIO:
         keep = self._kept_bytes(path, first_episode) if first_episode > 0 else None
@@ -158,33 +181,61 @@ class TrainingLog:
             shapes = {key: list(a.shape) for key, a in arrays.items()}
             fail(owner, "values", shapes, f"one shape [{k}, E] for every column")
         n = e.pop()
-        for r, f in enumerate(self.files):
+        for r, (path, f) in enumerate(zip(self.paths, self.files, strict=True)):
             rows = (
                 ",".join(
                     [str(first_episode + j)] + [_number(arrays[c][r, j]) for c in self.columns]
                 )
                 for j in range(n)
             )
-            f.write("".join(row + "\n" for row in rows))
-            f.flush()
-        for r, board in enumerate(self.boards):
+            with _named(path):
+                f.write("".join(row + "\n" for row in rows))
+                f.flush()
+        for r, (folder, board) in enumerate(zip(self.board_dirs, self.boards, strict=True)):
             for j in range(n):
                 for c in self.columns:
                     board.add_scalar(c, float(arrays[c][r, j]), first_episode + j)
-            board.flush()
+            with _named(folder):
+                board.flush()
         self.next_episode = first_episode + n
 
     def close(self) -> None:
-        for f in self.files:
-            f.close()
-        for board in self.boards:
-            board.close()
+        """Close every file, then raise the first failure (a WriteError naming its file)."""
+        failed: WriteError | None = None
+        handles = [
+            *zip(self.paths, self.files, strict=True),
+            *zip(self.board_dirs, self.boards, strict=True),
+        ]
+        for where, handle in handles:
+            try:
+                with _named(where):
+                    handle.close()
+            except WriteError as err:
+                failed = failed or err
+        if failed is not None:
+            raise failed
 
     def __enter__(self) -> TrainingLog:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type | None, *exc: object) -> None:
+        try:
+            self.close()
+        except WriteError:
+            # Closing flushes what is left, which fails again on a full disk: the error
+            # already on its way names the cause once.
+            if exc_type is None:
+                raise
+
+
+@contextlib.contextmanager
+def _named(path: Path) -> Iterator[None]:
+    """A failed write to `path` (a full disk) as one WriteError naming it."""
+    try:
+        yield
+    except OSError as err:
+        kept = "the finished runs and each task's last saved partial state are kept"
+        raise cannot_write(path, err, kept) from None
 
 
 def read_log(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:

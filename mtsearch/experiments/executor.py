@@ -37,7 +37,7 @@ from mtsearch.algos.partial import (
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.alloc import reuse_freed_memory
 from mtsearch.experiments.claims import TaskClaims
-from mtsearch.runs import RunResult, RunSpec, RunStore
+from mtsearch.runs import RunResult, RunSpec, RunStore, WriteError
 from mtsearch.validation import check_int, fail
 
 SCHEDULER_ENV = "MTSEARCH_SCHEDULER"
@@ -300,6 +300,8 @@ def _run_inline(todo, store, device, progress, trainer):
         with claim:
             try:
                 results = list(trainer(task, device=device, progress=progress))
+            except WriteError:
+                raise  # a full disk fails every task alike: said once, where it happened
             except Exception as err:  # noqa: BLE001 - the other tasks still run; reported at the end
                 failures.append((task, err))
                 continue
@@ -332,6 +334,8 @@ def _run_pool(todo, store, workers, device, progress, trainer):
                     task, claim = running.pop(f)
                     with claim:
                         err = f.exception()
+                        if isinstance(err, WriteError):
+                            raise err
                         if err is not None:
                             failures.append((task, err))
                         else:
@@ -378,6 +382,8 @@ def _run_dask(todo, store, address, device, progress, trainer):
                     task, claim = running.pop(f)
                     with claim:
                         if f.status == "error":
+                            if isinstance(f.exception(), WriteError):
+                                raise f.exception()
                             failures.append((task, f.exception()))
                             continue
                         _save(store, task, f.result())

@@ -1,6 +1,6 @@
 """Every trainer family writes its per-episode curves as it trains, on the shared base: a
 killed-and-resumed task gives the same results and the same log (timings aside) as an
-uninterrupted one."""
+uninterrupted one; a full disk is one error and keeps the last saved state."""
 
 from __future__ import annotations
 
@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from mtsearch.algos import get_algorithm
+from mtsearch.algos.partial import partial_tasks
 from mtsearch.algos.training_log import log_path, read_log
 from mtsearch.config import EnvConfig
-from mtsearch.runs import RunSpec
+from mtsearch.runs import RunSpec, WriteError
+from tests.full_disk import FullDisk
 from tests.resume_checks import Kill, assert_same_run, kill_after, train_by_spec
 
 ENV = EnvConfig(n_agents=2, n_targets=2, max_steps=25)
@@ -70,3 +72,28 @@ def test_no_log_without_a_checkpoint_dir(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     list(get_algorithm("reinforce-ap").train(_specs("reinforce-ap")))
     assert not list(tmp_path.rglob("*.csv"))
+
+
+def test_a_full_disk_is_one_error_naming_the_log_and_keeps_the_last_saved_state(
+    tmp_path, monkeypatch
+):
+    specs = _specs("reinforce-ap")
+    folder = tmp_path / "partial"
+    # Each run's log flushes its header, then one row per episode: the first run's row of
+    # episode 7 fails, after the save at episode 4 and before the one at episode 8.
+    FullDisk(folder / "logs", 2 + 2 * 7).install(monkeypatch)
+    with pytest.raises(WriteError) as err:
+        train_by_spec(specs, folder, every=4)
+    message = str(err.value)
+    assert message == (
+        f"{log_path(folder, specs[0].key)}: cannot write (No space left on device); "
+        "the finished runs and each task's last saved partial state are kept"
+    )
+    assert err.value.__suppress_context__  # one error, not a chain of them
+    (task,) = partial_tasks(folder)
+    assert task.episode == 4
+    monkeypatch.undo()
+    resumed = train_by_spec(specs, folder, every=4)
+    straight = train_by_spec(specs, tmp_path / "straight", every=4)
+    for spec in specs:
+        assert_same_run(straight[spec], resumed[spec])

@@ -10,8 +10,11 @@ import time
 from pathlib import Path
 
 import pytest
+from core_fakes import run_main
 
+from mtsearch.algos.training_log import log_path
 from mtsearch.runs import RunStore
+from tests.full_disk import FullDisk
 
 ROOT = Path(__file__).resolve().parents[2]
 TRAIN = ["train", "--algo", "reinforce-ap", "--max-steps", "20", "--n-targets", "3"]
@@ -62,3 +65,21 @@ def test_a_second_train_on_the_same_runs_waits_for_the_first_and_trains_nothing(
     assert "stored by another process meanwhile" in err2 and "saved reinforce-ap" not in out2
     assert "reinforce-ap (3x3, distributed): 2 runs, 1 config" in out2
     assert len(RunStore(tmp_path).paths()) == 2 and not list(tmp_path.glob(".*.lock"))
+
+
+def test_a_full_disk_while_training_is_one_error_line_and_keeps_the_stored_runs(
+    tmp_path, capsys, monkeypatch
+):
+    argv = [*TRAIN, "--episodes", "6", "--runs-dir", str(tmp_path)]
+    assert run_main([*argv, "--seeds", "0"], capsys)[0] == 0
+    stored = {p.name: p.read_bytes() for p in tmp_path.glob("reinforce-ap-*")}
+    FullDisk(tmp_path / "partial" / "logs", 3).install(monkeypatch)  # header and 2 rows
+    code, _, err = run_main([*argv, "--seeds", "0-1"], capsys)
+    (new,) = (tmp_path / "partial" / "logs").glob("*.csv")  # seed 1's; seed 0 is stored
+    assert code == 1
+    assert [ln for ln in err.splitlines() if "error" in ln] == [
+        f"mtsearch train: error: {log_path(tmp_path / 'partial', new.stem)}: cannot write (No "
+        "space left on device); the finished runs and each task's last saved partial state "
+        "are kept"
+    ]
+    assert {p.name: p.read_bytes() for p in tmp_path.glob("reinforce-ap-*")} == stored

@@ -1,3 +1,4 @@
+import errno
 import json
 import os
 import subprocess
@@ -338,3 +339,24 @@ def test_claimed_runs_are_taken_for_other_claims_until_released(tmp_path):
         assert sorted(tmp_path.iterdir()) == sorted(store.lock_path(s) for s in (a, b, c))
         assert store.paths() == []  # lock files are no runs
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_full_disk_is_one_error_naming_the_file_and_keeps_what_was_there(tmp_path, monkeypatch):
+    store = RunStore(tmp_path)
+    result = make_result()
+    store.save(result)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(runs.os, "fsync", full)
+    changed = make_result()
+    changed.metrics["paper"]["succ"] = 1.0
+    with pytest.raises(runs.WriteError) as err:
+        store.save(changed, overwrite=True)
+    assert str(err.value) == (
+        f"{store.npz_path(result.spec)}: cannot write (No space left on device); the file "
+        "there before, if any, is unchanged"
+    )
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # no temp file left
