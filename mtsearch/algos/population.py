@@ -33,6 +33,7 @@ from mtsearch.algos.partial import (
 )
 from mtsearch.algos.registry import population_specs
 from mtsearch.algos.training_log import TrainingLog
+from mtsearch.interrupts import StopRequest, stop_requests
 from mtsearch.protocol import (
     CHECKPOINT_STREAM,
     FINAL_STREAM,
@@ -228,15 +229,21 @@ class PopulationTrainer:
         if self.checkpoint_dir is not None and first < self.episodes:
             # Every per-episode curve, as it is trained: beside the partial state.
             log = TrainingLog(self.checkpoint_dir, self.members, list(self.curves), first)
-        with log if log is not None else contextlib.nullcontext():
-            ckpt = self._episodes(first, ckpt, before, start, log)
-        self.wall_s = before + time.perf_counter() - start
-        if first < self.episodes:
-            # Trained: a kill during the final protocol (results) then costs no training.
-            self._save(self.episodes, ckpt, self.wall_s)
+        with stop_requests() as stop:
+            with log if log is not None else contextlib.nullcontext():
+                ckpt = self._episodes(first, ckpt, before, start, log, stop)
+            self.wall_s = before + time.perf_counter() - start
+            if first < self.episodes:
+                # Trained: a kill during the final protocol (results) then costs no training.
+                self._save(self.episodes, ckpt, self.wall_s)
+        if stop.requested:
+            raise stop.interrupt("once trained")
 
-    def _episodes(self, first: int, ckpt: int, before: float, start: float, log) -> int:
-        """Train from episode `first` to the end; returns the checkpoints done."""
+    def _episodes(
+        self, first: int, ckpt: int, before: float, start: float, log, stop: StopRequest
+    ) -> int:
+        """Train from episode `first` to the end; returns the checkpoints done. A stop
+        signal ends it after the batch in training, its state saved."""
         for episode in range(first, self.episodes, self.batch):
             while ckpt < len(self.ckpt_at) and self.ckpt_at[ckpt] <= episode:
                 self._checkpoint(ckpt)
@@ -249,8 +256,10 @@ class PopulationTrainer:
                 cols = slice(episode, episode + self.batch)
                 log.write(episode, {key: v[:, cols] for key, v in self.curves.items()})
             done, every = episode + self.batch, self.checkpoint_every
-            if done < self.episodes and done // every > episode // every:
+            if done < self.episodes and (done // every > episode // every or stop.requested):
                 self._save(done, ckpt, before + time.perf_counter() - start)
+                if stop.requested:
+                    raise stop.interrupt(f"after training episode {done - 1}")
             if self.progress is not None:
                 self.progress(self.k * self.batch)
         while ckpt < len(self.ckpt_at):

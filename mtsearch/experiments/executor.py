@@ -10,12 +10,14 @@ removes that file once the task's runs are stored.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import math
 import multiprocessing
 import os
 import queue as queue_mod
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -37,6 +39,7 @@ from mtsearch.algos.partial import (
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.alloc import reuse_freed_memory
 from mtsearch.experiments.claims import TaskClaims
+from mtsearch.interrupts import as_interrupt
 from mtsearch.runs import RunResult, RunSpec, RunStore, WriteError
 from mtsearch.validation import check_int, fail
 
@@ -204,6 +207,14 @@ def prepare_worker() -> None:
     numba.set_num_threads(1)
 
 
+def start_pool_worker() -> None:
+    """A pool worker: one compute thread, and Ctrl-C ignored between tasks. The driver gets
+    it too and then stops its workers (`_stop_workers`): a running task saves its state
+    first (`run_task`), an idle worker just ends."""
+    prepare_worker()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_task(
     specs: Sequence[RunSpec],
     device: str = "cpu",
@@ -211,11 +222,13 @@ def run_task(
     progress_queue: Any = None,
     threads: bool = True,
 ) -> list[RunResult]:
-    """Worker side: train one task and return its results (never touches the store)."""
+    """Worker side: train one task and return its results (never touches the store). Ctrl-C
+    and SIGTERM stop it as they stop the command line (mtsearch.interrupts)."""
     if threads:
         prepare_worker()
     progress = progress_queue.put if progress_queue is not None else None
-    return list(trainer(list(specs), device=device, progress=progress))
+    with as_interrupt(signal.SIGINT, signal.SIGTERM):
+        return list(trainer(list(specs), device=device, progress=progress))
 
 
 def scheduler_address(scheduler: str | None) -> str | None:
@@ -317,7 +330,7 @@ def _run_pool(todo, store, workers, device, progress, trainer):
     failures = []
     with ctx.Manager() as manager:
         q = manager.Queue() if progress is not None else None
-        pool = ProcessPoolExecutor(max_workers=slots, mp_context=ctx, initializer=prepare_worker)
+        pool = ProcessPoolExecutor(max_workers=slots, mp_context=ctx, initializer=start_pool_worker)
         running: dict[Future, tuple[list[RunSpec], Any]] = {}
         try:
             while claims or running:
@@ -341,11 +354,24 @@ def _run_pool(todo, store, workers, device, progress, trainer):
                         else:
                             _save(store, task, f.result())
             _drain(q, progress)
+        except KeyboardInterrupt:
+            _stop_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
             for _, claim in running.values():
                 claim.release()
     return failures, claims.elsewhere
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM to each worker: a running task saves its state and ends, an idle worker ends.
+    Needed where the signal reached this process alone (`kill`, `timeout`, `docker stop`):
+    else shutting the pool down waits for every running task to finish training."""
+    # ProcessPoolExecutor has no public way to signal its workers before Python 3.14.
+    for process in list(pool._processes.values()):
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(process.pid, signal.SIGTERM)
 
 
 def _drain(q, progress) -> None:

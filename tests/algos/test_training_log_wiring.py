@@ -1,8 +1,12 @@
 """Every trainer family writes its per-episode curves as it trains, on the shared base: a
 killed-and-resumed task gives the same results and the same log (timings aside) as an
-uninterrupted one; a full disk is one error and keeps the last saved state."""
+uninterrupted one; one stopped by SIGTERM saves its state first, and resumes from it; a full
+disk is one error and keeps the last saved state."""
 
 from __future__ import annotations
+
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -72,6 +76,39 @@ def test_no_log_without_a_checkpoint_dir(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     list(get_algorithm("reinforce-ap").train(_specs("reinforce-ap")))
     assert not list(tmp_path.rglob("*.csv"))
+
+
+def signal_after(calls: int, signum: int):
+    """A progress callback that sends this process `signum` at its `calls`-th report."""
+    seen = []
+
+    def progress(n):
+        seen.append(n)
+        if len(seen) == calls:
+            os.kill(os.getpid(), signum)
+
+    return progress
+
+
+@pytest.mark.parametrize("algo", sorted(CASES))
+def test_sigterm_saves_the_state_after_its_batch_and_the_task_resumes_bit_for_bit(tmp_path, algo):
+    cfg, _, reports = CASES[algo]
+    batch = cfg.get("rollout_threads", 1)
+    specs = _specs(algo)
+    straight = train_by_spec(specs, tmp_path / "straight", every=1000)
+    stopped = tmp_path / "stopped"
+    with pytest.raises(KeyboardInterrupt) as stop:
+        train_by_spec(specs, stopped, signal_after(reports, signal.SIGTERM), every=1000)
+    # The signal lands in report `reports`; the batch after it trains, then its state is saved
+    # (no save is due before: every 1000 episodes).
+    done = (reports + 1) * batch
+    assert str(stop.value) == f"stopped by SIGTERM after training episode {done - 1}"
+    (task,) = partial_tasks(stopped)
+    assert task.episode == done
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the trainer's handler is gone
+    resumed = train_by_spec(specs, stopped, every=1000)
+    for spec in specs:
+        assert_same_run(straight[spec], resumed[spec])
 
 
 def test_a_full_disk_is_one_error_naming_the_log_and_keeps_the_last_saved_state(

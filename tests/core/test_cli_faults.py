@@ -12,9 +12,11 @@ from pathlib import Path
 import pytest
 from core_fakes import run_main
 
+from mtsearch.algos.partial import partial_tasks
 from mtsearch.algos.training_log import log_path
 from mtsearch.runs import RunStore
 from tests.full_disk import FullDisk
+from tests.resume_checks import assert_same_run
 
 ROOT = Path(__file__).resolve().parents[2]
 TRAIN = ["train", "--algo", "reinforce-ap", "--max-steps", "20", "--n-targets", "3"]
@@ -65,6 +67,53 @@ def test_a_second_train_on_the_same_runs_waits_for_the_first_and_trains_nothing(
     assert "stored by another process meanwhile" in err2 and "saved reinforce-ap" not in out2
     assert "reinforce-ap (3x3, distributed): 2 runs, 1 config" in out2
     assert len(RunStore(tmp_path).paths()) == 2 and not list(tmp_path.glob(".*.lock"))
+
+
+@pytest.mark.slow
+def test_sigterm_stops_train_saving_its_state_and_the_same_command_finishes_it(tmp_path):
+    argv = [*TRAIN, "--episodes", "200", "--seeds", "0-1"]
+    stopped = tmp_path / "stopped"
+    child = mtsearch(*argv, "--runs-dir", str(stopped))
+
+    def trained_20() -> bool:
+        rows = [len(p.read_text().splitlines()) - 1 for p in stopped.glob("partial/logs/*.csv")]
+        return len(rows) == 2 and min(rows) >= 20
+
+    wait_for(trained_20, "20 trained episodes")
+    child.send_signal(signal.SIGTERM)
+    _, err = child.communicate(timeout=300)
+    assert child.returncode == 130 and "Traceback" not in err
+    assert "interrupted: 0 of 2 new runs are stored" in err
+    # No save was due before episode 250: this state is the one saved on the way out.
+    (task,) = partial_tasks(stopped / "partial")
+    assert 20 <= task.episode < 200 and not list(stopped.glob(".*.lock"))
+    again = mtsearch(*argv, "--runs-dir", str(stopped))
+    straight = mtsearch(*argv, "--runs-dir", str(tmp_path / "straight"))
+    for child in (again, straight):
+        assert child.wait(300) == 0, child.stderr.read()
+    by_name = {r.spec.name: r for r in RunStore(tmp_path / "straight").iter_results()}
+    resumed = list(RunStore(stopped).iter_results())
+    assert len(resumed) == len(by_name) == 2
+    for r in resumed:
+        assert_same_run(by_name[r.spec.name], r)
+
+
+@pytest.mark.slow
+def test_sigterm_to_a_pool_driver_alone_saves_every_running_task(tmp_path):
+    argv = [*TRAIN, "--episodes", "2000", "--seeds", "0-1", "--workers", "2"]
+    child = mtsearch(*argv, "--runs-dir", str(tmp_path))
+
+    def both_trained_20() -> bool:
+        rows = [len(p.read_text().splitlines()) - 1 for p in tmp_path.glob("partial/logs/*.csv")]
+        return len(rows) == 2 and min(rows) >= 20
+
+    wait_for(both_trained_20, "20 trained episodes in both workers")
+    child.send_signal(signal.SIGTERM)  # as `kill PID` or `docker stop`: the workers get none
+    _, err = child.communicate(timeout=120)
+    assert child.returncode == 130 and "Traceback" not in err
+    tasks = partial_tasks(tmp_path / "partial")
+    assert len(tasks) == 2 and all(20 <= t.episode < 2000 for t in tasks)
+    assert RunStore(tmp_path).paths() == []
 
 
 def test_a_full_disk_while_training_is_one_error_line_and_keeps_the_stored_runs(
