@@ -41,6 +41,14 @@ def wait_for(condition, what: str, timeout_s: float = 300.0) -> None:
         time.sleep(0.01)
 
 
+def test_show_into_a_closed_pipe_ends_quietly_as_unix_tools_do():
+    run = sorted((ROOT / "results" / "runs").glob("*.json"))[0]
+    child = mtsearch("show", "--format", "json", str(run))
+    child.stdout.close()  # the reader is gone before the first line is written
+    err = child.stderr.read()
+    assert child.wait(60) == 141 and err == ""
+
+
 @pytest.mark.slow
 def test_a_second_train_on_the_same_runs_waits_for_the_first_and_trains_nothing(tmp_path):
     argv = [*TRAIN, "--episodes", "30", "--seeds", "0-1", "--runs-dir", str(tmp_path)]
