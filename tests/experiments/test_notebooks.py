@@ -1,5 +1,5 @@
-"""Every §5 notebook executes under papermill with profile quick, writes its outputs and
-holds no stderr or error output."""
+"""Every §5 notebook executes under papermill with profile quick and writes its outputs; no
+executed notebook, those committed under results/notebooks included, holds stderr or errors."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import json
 import nbformat
 import pytest
 
-from mtsearch.experiments.grids import NOTEBOOKS
+from mtsearch.checkout import REPO_ROOT
+from mtsearch.experiments.grids import MODEL_NOTEBOOKS, NOTEBOOKS
 from mtsearch.experiments.reproduce import execute_notebook
 from tests.notebook_checks import stray_outputs
 
@@ -19,6 +20,12 @@ EXPECTED_FIGURES = {
     "5.3": {"fig13", "fig14", "fig13_gif", "fig14_gif"},
     "5.4": {"fig15", "fig16"},
 }
+
+
+@pytest.mark.parametrize("name", [*MODEL_NOTEBOOKS.values(), *NOTEBOOKS.values()])
+def test_committed_notebook_holds_no_stderr_or_error(name):
+    nb = nbformat.read(REPO_ROOT / "results" / "notebooks" / name, as_version=4)
+    assert not stray_outputs(nb)
 
 
 @pytest.fixture(scope="module")
