@@ -10,12 +10,14 @@ removes that file once the task's runs are stored.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import math
 import multiprocessing
 import os
 import queue as queue_mod
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -23,7 +25,10 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any
 
-from tqdm.auto import tqdm
+# The terminal bar, not tqdm.auto: the bars are drawn by the command line only (the notebooks
+# train without one), and tqdm.auto imported in a notebook kernel without ipywidgets writes a
+# TqdmWarning to every executed notebook that imports this module.
+from tqdm import tqdm
 
 from mtsearch.algos.partial import (
     CHECKPOINT_EVERY,
@@ -33,7 +38,9 @@ from mtsearch.algos.partial import (
 )
 from mtsearch.algos.registry import get_algorithm
 from mtsearch.alloc import reuse_freed_memory
-from mtsearch.runs import RunResult, RunSpec, RunStore
+from mtsearch.experiments.claims import TaskClaims
+from mtsearch.interrupts import as_interrupt
+from mtsearch.runs import RunResult, RunSpec, RunStore, WriteError
 from mtsearch.validation import check_int, fail
 
 SCHEDULER_ENV = "MTSEARCH_SCHEDULER"
@@ -200,6 +207,14 @@ def prepare_worker() -> None:
     numba.set_num_threads(1)
 
 
+def start_pool_worker() -> None:
+    """A pool worker: one compute thread, and Ctrl-C ignored between tasks. The driver gets
+    it too and then stops its workers (`_stop_workers`): a running task saves its state
+    first (`run_task`), an idle worker just ends."""
+    prepare_worker()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_task(
     specs: Sequence[RunSpec],
     device: str = "cpu",
@@ -207,11 +222,13 @@ def run_task(
     progress_queue: Any = None,
     threads: bool = True,
 ) -> list[RunResult]:
-    """Worker side: train one task and return its results (never touches the store)."""
+    """Worker side: train one task and return its results (never touches the store). Ctrl-C
+    and SIGTERM stop it as they stop the command line (mtsearch.interrupts)."""
     if threads:
         prepare_worker()
     progress = progress_queue.put if progress_queue is not None else None
-    return list(trainer(list(specs), device=device, progress=progress))
+    with as_interrupt(signal.SIGINT, signal.SIGTERM):
+        return list(trainer(list(specs), device=device, progress=progress))
 
 
 def scheduler_address(scheduler: str | None) -> str | None:
@@ -243,6 +260,9 @@ def run_specs(
 ) -> list[RunSpec]:
     """Train every spec the store lacks and save each result; returns the specs trained.
 
+    A task whose runs another process is training (their locks in the store, see
+    mtsearch.experiments.claims) waits until that process lets go, while the others train;
+    the runs it stored meanwhile are not trained again, nor returned.
     progress(n) receives run-episodes as workers report them (in-process and pool) or a task's
     whole budget when it finishes (Dask).
     """
@@ -258,15 +278,15 @@ def run_specs(
         trainer = functools.partial(train_population, checkpoint_dir=partial_dir(store))
     address = scheduler_address(scheduler)
     if address is not None:
-        failures = _run_dask(todo, store, address, device, progress, trainer)
+        failures, elsewhere = _run_dask(todo, store, address, device, progress, trainer)
     elif workers == 1:
-        failures = _run_inline(todo, store, device, progress, trainer)
+        failures, elsewhere = _run_inline(todo, store, device, progress, trainer)
     else:
-        failures = _run_pool(todo, store, workers, device, progress, trainer)
+        failures, elsewhere = _run_pool(todo, store, workers, device, progress, trainer)
     if failures:
         lines = [f"{', '.join(s.name for s in task)}: {err!r}" for task, err in failures]
         raise ExecutorError(f"{len(failures)} task(s) failed:\n" + "\n".join(lines))
-    return todo
+    return [s for s in todo if s.key not in elsewhere]
 
 
 def _save(store: RunStore, task: Sequence[RunSpec], results: Sequence[RunResult]) -> None:
@@ -288,43 +308,70 @@ def _episodes(task: Sequence[RunSpec]) -> int:
 
 def _run_inline(todo, store, device, progress, trainer):
     failures = []
-    for task in plan_tasks(todo, 1, partial_dir(store)):
-        try:
-            results = list(trainer(task, device=device, progress=progress))
-        except Exception as err:  # noqa: BLE001 - the other tasks still run; reported at the end
-            failures.append((task, err))
-            continue
-        _save(store, task, results)
-    return failures
+    claims = TaskClaims(store, plan_tasks(todo, 1, partial_dir(store)))
+    for task, claim in claims.in_turn():
+        with claim:
+            try:
+                results = list(trainer(task, device=device, progress=progress))
+            except WriteError:
+                raise  # a full disk fails every task alike: said once, where it happened
+            except Exception as err:  # noqa: BLE001 - the other tasks still run; reported at the end
+                failures.append((task, err))
+                continue
+            _save(store, task, results)
+    return failures, claims.elsewhere
 
 
 def _run_pool(todo, store, workers, device, progress, trainer):
     tasks = plan_tasks(todo, workers, partial_dir(store))
+    claims = TaskClaims(store, tasks)
+    slots = min(workers, len(tasks))
     ctx = multiprocessing.get_context("spawn")
     failures = []
     with ctx.Manager() as manager:
         q = manager.Queue() if progress is not None else None
-        pool = ProcessPoolExecutor(
-            max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=prepare_worker
-        )
+        pool = ProcessPoolExecutor(max_workers=slots, mp_context=ctx, initializer=start_pool_worker)
+        running: dict[Future, tuple[list[RunSpec], Any]] = {}
         try:
-            futures: dict[Future, list[RunSpec]] = {
-                pool.submit(run_task, t, device, trainer, q): t for t in tasks
-            }
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            while claims or running:
+                # A task is claimed when a worker is free for it, so a second process on this
+                # store takes the tasks this one has not started.
+                while len(running) < slots and (taken := claims.take()) is not None:
+                    running[pool.submit(run_task, taken[0], device, trainer, q)] = taken
+                if not running:
+                    claims.pause()
+                    continue
+                done, _ = wait(running, timeout=0.25, return_when=FIRST_COMPLETED)
                 _drain(q, progress)
                 for f in done:
-                    err = f.exception()
-                    if err is not None:
-                        failures.append((futures[f], err))
-                    else:
-                        _save(store, futures[f], f.result())
+                    task, claim = running.pop(f)
+                    with claim:
+                        err = f.exception()
+                        if isinstance(err, WriteError):
+                            raise err
+                        if err is not None:
+                            failures.append((task, err))
+                        else:
+                            _save(store, task, f.result())
             _drain(q, progress)
+        except KeyboardInterrupt:
+            _stop_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
-    return failures
+            for _, claim in running.values():
+                claim.release()
+    return failures, claims.elsewhere
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM to each worker: a running task saves its state and ends, an idle worker ends.
+    Needed where the signal reached this process alone (`kill`, `timeout`, `docker stop`):
+    else shutting the pool down waits for every running task to finish training."""
+    # ProcessPoolExecutor has no public way to signal its workers before Python 3.14.
+    for process in list(pool._processes.values()):
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(process.pid, signal.SIGTERM)
 
 
 def _drain(q, progress) -> None:
@@ -343,16 +390,32 @@ def _run_dask(todo, store, address, device, progress, trainer):
     failures = []
     with Client(address) as client:
         workers = max(1, sum(client.nthreads().values()))
-        tasks = plan_tasks(todo, workers, partial_dir(store))
-        futures = {
-            client.submit(run_task, t, device, trainer, None, True, pure=False): t for t in tasks
-        }
-        for f in as_completed(futures):
-            task = futures[f]
-            if f.status == "error":
-                failures.append((task, f.exception()))
-                continue
-            _save(store, task, f.result())
-            if progress is not None:
-                progress(_episodes(task))
-    return failures
+        claims = TaskClaims(store, plan_tasks(todo, workers, partial_dir(store)))
+        running: dict[Any, tuple[list[RunSpec], Any]] = {}
+        finished = as_completed()
+        try:
+            while claims or running:
+                # Every task claimed goes to the cluster at once: its scheduler queues them.
+                while (taken := claims.take()) is not None:
+                    f = client.submit(run_task, taken[0], device, trainer, None, True, pure=False)
+                    running[f] = taken
+                    finished.add(f)
+                # While a task is held by another process, look at it again after a pause.
+                done = finished.next_batch(block=not claims) if running else []
+                if not done:
+                    claims.pause()
+                for f in done:
+                    task, claim = running.pop(f)
+                    with claim:
+                        if f.status == "error":
+                            if isinstance(f.exception(), WriteError):
+                                raise f.exception()
+                            failures.append((task, f.exception()))
+                            continue
+                        _save(store, task, f.result())
+                    if progress is not None:
+                        progress(_episodes(task))
+        finally:
+            for _, claim in running.values():
+                claim.release()
+    return failures, claims.elsewhere

@@ -1,4 +1,5 @@
-"""Every §5 notebook executes under papermill with profile quick and writes its outputs."""
+"""Every §5 notebook executes under papermill with profile quick and writes its outputs; no
+executed notebook, those committed under results/notebooks included, holds stderr or errors."""
 
 from __future__ import annotations
 
@@ -7,8 +8,10 @@ import json
 import nbformat
 import pytest
 
-from mtsearch.experiments.grids import NOTEBOOKS
+from mtsearch.checkout import REPO_ROOT
+from mtsearch.experiments.grids import MODEL_NOTEBOOKS, NOTEBOOKS
 from mtsearch.experiments.reproduce import execute_notebook
+from tests.notebook_checks import stray_outputs
 
 EXPECTED_FIGURES = {
     "5.2.1": {"fig8", "fig9"},
@@ -17,6 +20,12 @@ EXPECTED_FIGURES = {
     "5.3": {"fig13", "fig14", "fig13_gif", "fig14_gif"},
     "5.4": {"fig15", "fig16"},
 }
+
+
+@pytest.mark.parametrize("name", [*MODEL_NOTEBOOKS.values(), *NOTEBOOKS.values()])
+def test_committed_notebook_holds_no_stderr_or_error(name):
+    nb = nbformat.read(REPO_ROOT / "results" / "notebooks" / name, as_version=4)
+    assert not stray_outputs(nb)
 
 
 @pytest.fixture(scope="module")
@@ -32,14 +41,7 @@ def test_notebook_runs_under_papermill(section, results_dir):
     out = execute_notebook(section, results_dir, params)
     nb = nbformat.read(out, as_version=4)
     assert nb.metadata["papermill"]["parameters"]["profile"] == "quick"
-    errors = [
-        o
-        for c in nb.cells
-        if c.cell_type == "code"
-        for o in c.get("outputs", [])
-        if o.output_type == "error"
-    ]
-    assert not errors
+    assert not stray_outputs(nb)
     shown = "".join(
         o.get("data", {}).get("text/markdown", "") for c in nb.cells for o in c.get("outputs", [])
     )
