@@ -335,6 +335,17 @@ def readings_summary(data: Mapping[str, Any] | None) -> str:
             "crossed (36 factorial cells, 18 with S3 and S4), none of the three confirmed on "
             "fresh seeds reaches it"
         )
+    elif joint.get("factorial"):
+        best = min(
+            (r for r in joint["factorial"] if r["score"] is not None), key=lambda r: r["score"]
+        )
+        b = data["budget"]["screen"]
+        crossed = (
+            f"crossed, the nearest of the 36 factorial cells, {best['reading']}, screens at succ "
+            f"{best['succ']:.1f} % against the paper's {paper_row().values['succ']:g} % "
+            f"({b['episodes']} episodes × {b['seeds']} seeds); its confirmation on fresh seeds "
+            "is not stored yet, so the verdict is open"
+        )
     else:
         crossed = "the readings crossed (stage 2) are not stored yet, so the verdict is open"
     return f"{what}: {alone}; {crossed}."

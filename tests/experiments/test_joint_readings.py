@@ -147,3 +147,27 @@ def test_the_stages_unlock_one_by_one_and_confirm_on_fresh_seeds(tmp_path):
     assert data["second_reading"] in (None, *names[:3])
     text = jr.markdown(data)
     assert "Factorial screen" in text and "Confirmed at the full budget" in text
+
+
+def _summary_data(joint):
+    return {
+        "full": [{}],
+        "reached": [],
+        "budget": {"screen": {"episodes": 2000, "seeds": 3}},
+        "joint": joint,
+    }
+
+
+def test_the_headline_line_follows_stage_2():
+    row = {"reading": "argmax+greedy+centred+reflect", "score": 0.15, "succ": 54.2}
+    far = {"reading": "argmax+greedy+raw+clip", "score": 0.63, "succ": 6.5}
+    screened = rs.readings_summary(_summary_data({"factorial": [far, row], "confirm": []}))
+    assert "argmax+greedy+centred+reflect, screens at succ 54.2 %" in screened
+    assert "(2000 episodes × 3 seeds)" in screened and "the verdict is open" in screened
+    confirmed = {"factorial": [row], "confirm": [row], "second_reading": None}
+    assert "none of the three confirmed on fresh seeds" in rs.readings_summary(
+        _summary_data(confirmed)
+    )
+    reached = {**confirmed, "second_reading": "argmax+greedy+centred+reflect@fresh"}
+    assert "reaches it on fresh seeds" in rs.readings_summary(_summary_data(reached))
+    assert "not stored yet" in rs.readings_summary(_summary_data({}))
