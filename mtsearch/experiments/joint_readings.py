@@ -381,6 +381,8 @@ def plot_effects(data: Mapping[str, Any] | None, path):
     """The effects with their CIs, on succ and on D, one panel each; None without them."""
     import matplotlib.pyplot as plt
 
+    from mtsearch.experiments.plots import save_figure
+
     effects = [] if data is None else data.get("effects", [])
     if not effects:
         return None
@@ -404,7 +406,4 @@ def plot_effects(data: Mapping[str, Any] | None, path):
         "interactions (orange), 95 % CI"
     )
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -86,7 +86,7 @@ def plot_curves(
     axes[0][0].legend(fontsize=8)
     fig.suptitle(title)
     _caption(fig, _curves_caption(groups, references))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _seeds(cells: Sequence[CellResult]) -> str:
@@ -171,7 +171,7 @@ def plot_histograms(
         "Bar: mean over the pooled paper-protocol episodes (the ε = 0 checkpoint episodes of "
         f"each of {_seeds(cells)}); error bar: 95 % bootstrap CI over the seeds' means.",
     )
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _f(v, default: float = np.nan) -> float:
@@ -240,7 +240,7 @@ def plot_snapshots(
         ax.axis("off")
     fig.suptitle(title)
     _caption(fig, STATE_CAPTION, _state_handles(np.asarray(traj["positions"]).shape[1]))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def episode_gif(traj: dict, path: Path, width=100.0, height=100.0, frames: int = 60) -> Path:
@@ -290,10 +290,11 @@ def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path
         "of its episodes."
     )
     _caption(fig, text, _state_handles(n_agents))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """The figure as a PNG at `path` (folders made), closed."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

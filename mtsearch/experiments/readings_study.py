@@ -405,7 +405,7 @@ def plot_diagnostics(profile, store: RunStore, stage: str, path: Path, seeds=Non
     over seeds (line) and min-max over seeds (band), smoothed over 1/50 of the run."""
     import matplotlib.pyplot as plt
 
-    from mtsearch.experiments.plots import seed_band
+    from mtsearch.experiments.plots import save_figure, seed_band
 
     if stage == "screen":
         cells = screening_cells(profile, seeds, STUDY)
@@ -439,10 +439,7 @@ def plot_diagnostics(profile, store: RunStore, stage: str, path: Path, seeds=Non
         "min–max over seeds (band)"
     )
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 WHY = """Under SPEC's reading, the action of Algorithm 2 is the argmax of the perturbed

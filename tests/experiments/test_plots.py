@@ -30,16 +30,16 @@ def sections(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def figures(sections):
-    """Every figure of the sections by file stem, as drawn (before `_save` writes and closes it)."""
+    """Every figure of the sections by file stem, as drawn (before `save_figure` writes it)."""
     drawn = {}
-    save = plots._save
+    save = plots.save_figure
 
     def keep(fig, path):
         drawn[path.stem] = fig
         return save(fig, path)
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(plots, "_save", keep)
+        mp.setattr(plots, "save_figure", keep)
         for res in sections.values():
             plots.section_figures(res)
     return drawn
