@@ -25,11 +25,16 @@ def test_a_stop_signal_in_the_loop_is_a_request_not_an_exception():
 
 
 def test_a_second_ctrl_c_stops_at_once():
-    with stop_requests() as stop:
-        os.kill(os.getpid(), signal.SIGINT)
-        assert stop.signum == signal.SIGINT
-        with pytest.raises(KeyboardInterrupt, match="twice"):
+    # A process that a shell starts in the background ignores SIGINT; here Ctrl-C is live.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with stop_requests() as stop:
             os.kill(os.getpid(), signal.SIGINT)
+            assert stop.signum == signal.SIGINT
+            with pytest.raises(KeyboardInterrupt, match="twice"):
+                os.kill(os.getpid(), signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_an_ignored_signal_stays_ignored():

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import sys
+import time
+import types
 import warnings
 
 import numpy as np
@@ -180,12 +182,19 @@ def test_without_tensorboard_nothing_breaks_and_nothing_is_said(tmp_path, monkey
     np.testing.assert_array_equal(read_log(log_path(tmp_path, MEMBERS[0]))["episode"], range(4))
 
 
-def test_with_tensorboard_every_scalar_is_logged_per_member(tmp_path):
+def test_with_tensorboard_every_scalar_is_logged_per_member(tmp_path, monkeypatch):
     pytest.importorskip("torch.utils.tensorboard")
     curves = _curves(6)
     killed = {key: v.copy() for key, v in curves.items()}
     killed["reward"][:, 2:] += 1e4  # what a killed run logged after its last checkpoint (2)
     _train(tmp_path, killed, 0, 5, 4).close()
+    # A resumed run starts in a later process: its event files sort after the killed run's by
+    # their time stamp. Within one second of one process they would sort by the writers'
+    # global counter, as text ("10" before "9"), so the resumed writer is dated later here.
+    from tensorboard.summary.writer import event_file_writer
+
+    later = types.SimpleNamespace(time=lambda: time.time() + 10.0)
+    monkeypatch.setattr(event_file_writer, "time", later)
     _train(tmp_path, curves, 2, 6, 3).close()  # the resumed run's events hide the killed ones
     for r, member in enumerate(MEMBERS):
         folder = tmp_path / "logs" / "tensorboard" / member
