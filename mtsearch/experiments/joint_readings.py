@@ -372,9 +372,44 @@ def markdown(data: Mapping[str, Any] | None) -> str:
             for b in data["table3_band"]
         ]
         parts += ["Is the paper's row inside SPEC §6's band under each cell?", "\n".join(lines)]
+        parts.append(held_markdown(data))
     elif data["selected"]:
         parts.append("The confirmation runs are not stored yet.")
     return "\n\n".join(parts) + "\n"
+
+
+def held(data: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Each confirmed cell's succ in the screen and on the fresh seeds, beside the random walk
+    under its edge rule on the same fresh seeds."""
+    screened = {r["reading"]: r for r in data["factorial"] + data["crossed"]}
+    confirmed = {r["reading"]: r for r in data["confirm"]}
+    out = []
+    for name in data["selected"]:
+        boundary = name.split("+")[3]
+        walk = confirmed.get(fresh_name(random_walk(boundary).name), {})
+        out.append(
+            {
+                "reading": name,
+                "screen": screened[name]["succ"],
+                "confirmed": confirmed[fresh_name(name)]["succ"],
+                "random_walk": walk.get("succ"),
+            }
+        )
+    return out
+
+
+def held_markdown(data: Mapping[str, Any]) -> str:
+    seeds = ", ".join(str(s) for s in data["fresh_seeds"])
+    lines = [
+        f"| cell | succ, screen | succ, fresh seeds ({seeds}) | random walk, same edge, "
+        "fresh seeds | paper |",
+        "|---|---|---|---|---|",
+    ]
+    paper = paper_row().values["succ"]
+    for h in held(data):
+        cols = [_fmt(h[k], 1) for k in ("screen", "confirmed", "random_walk")]
+        lines.append("| " + " | ".join([h["reading"], *cols, f"{paper:g}"]) + " |")
+    return "Did the screen hold on fresh seeds at the full budget?\n\n" + "\n".join(lines)
 
 
 def plot_effects(data: Mapping[str, Any] | None, path):

@@ -331,9 +331,14 @@ def readings_summary(data: Mapping[str, Any] | None) -> str:
             "after seeing the paper's numbers: a reading, not a fix)"
         )
     elif joint.get("confirm"):
+        best = max(joint_readings.held(joint), key=lambda h: h["confirmed"])
+        walk = best["random_walk"]
         crossed = (
             "crossed (36 factorial cells, 18 with S3 and S4), none of the three confirmed on "
-            "fresh seeds reaches it"
+            f"fresh seeds reaches it: the best, {best['reading']}, has succ "
+            f"{best['confirmed']:.1f} % (screened at {best['screen']:.1f} %), the random walk "
+            f"under the same edge {'—' if walk is None else f'{walk:.1f}'} %, the paper "
+            f"{paper_row().values['succ']:g} %"
         )
     elif joint.get("factorial"):
         best = min(

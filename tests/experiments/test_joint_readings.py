@@ -145,8 +145,12 @@ def test_the_stages_unlock_one_by_one_and_confirm_on_fresh_seeds(tmp_path):
     assert [r["reading"] for r in data["confirm"]] == names
     assert {b["reading"] for b in data["table3_band"]} == set(names[:4])
     assert data["second_reading"] in (None, *names[:3])
+    held = jr.held(data)
+    assert [h["reading"] for h in held] == list(st.selected)
+    assert all(h["random_walk"] is not None and h["confirmed"] is not None for h in held)
     text = jr.markdown(data)
     assert "Factorial screen" in text and "Confirmed at the full budget" in text
+    assert "Did the screen hold on fresh seeds" in text
 
 
 def _summary_data(joint):
@@ -164,9 +168,20 @@ def test_the_headline_line_follows_stage_2():
     screened = rs.readings_summary(_summary_data({"factorial": [far, row], "confirm": []}))
     assert "argmax+greedy+centred+reflect, screens at succ 54.2 %" in screened
     assert "(2000 episodes × 3 seeds)" in screened and "the verdict is open" in screened
-    confirmed = {"factorial": [row], "confirm": [row], "second_reading": None}
-    assert "none of the three confirmed on fresh seeds" in rs.readings_summary(
-        _summary_data(confirmed)
+    fresh = {**row, "reading": "argmax+greedy+centred+reflect@fresh", "succ": 44.3}
+    walk = {**row, "reading": "random-reflect@fresh", "succ": 34.9}
+    confirmed = {
+        "factorial": [far, row],
+        "crossed": [],
+        "selected": [row["reading"]],
+        "confirm": [fresh, walk],
+        "fresh_seeds": [100, 101],
+        "second_reading": None,
+    }
+    line = rs.readings_summary(_summary_data(confirmed))
+    assert "none of the three confirmed on fresh seeds reaches it" in line
+    assert (
+        "has succ 44.3 % (screened at 54.2 %), the random walk under the same edge 34.9 %" in line
     )
     reached = {**confirmed, "second_reading": "argmax+greedy+centred+reflect@fresh"}
     assert "reaches it on fresh seeds" in rs.readings_summary(_summary_data(reached))
