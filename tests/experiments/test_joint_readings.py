@@ -186,3 +186,23 @@ def test_the_headline_line_follows_stage_2():
     reached = {**confirmed, "second_reading": "argmax+greedy+centred+reflect@fresh"}
     assert "reaches it on fresh seeds" in rs.readings_summary(_summary_data(reached))
     assert "not stored yet" in rs.readings_summary(_summary_data({}))
+
+
+@pytest.mark.slow
+def test_the_committed_factorial_is_rebuilt_from_the_stored_runs():
+    """results/readings/metrics.json's stage 2 equals what the stored runs give again."""
+    import json
+
+    from mtsearch.checkout import REPO_ROOT
+
+    results = REPO_ROOT / "results"
+    committed = json.loads((results / "readings" / "metrics.json").read_text())["joint"]
+    if not committed.get("factorial"):
+        pytest.skip("no stage 2 runs committed")
+    store = RunStore(results / "runs")
+    rebuilt = jr.build(PAPER, store)
+    for part in ("factorial", "crossed", "confirm", "parents", "selected", "second_reading"):
+        assert rebuilt[part] == committed[part], part
+    assert json.loads(json.dumps(rebuilt["effects"])) == committed["effects"]
+    names = [r["reading"] for r in rebuilt["factorial"]]
+    assert names == NAMES and all(r["score"] is not None for r in rebuilt["factorial"])
