@@ -17,7 +17,14 @@ from typing import Any
 import numpy as np
 
 from mtsearch.experiments.grids import READINGS_SECTION, Cell, Profile
-from mtsearch.experiments.readings_score import distance, paper_row
+from mtsearch.experiments.readings_score import (
+    distance,
+    fmt,
+    fmt_metric,
+    paper_row,
+    score,
+    score_row,
+)
 from mtsearch.experiments.sensitivity import (
     FULL_METRICS,
     Reading,
@@ -95,7 +102,7 @@ def crossed_reading(parent: Reading, crossing: str) -> Reading:
 
 def fresh(r: Reading) -> Reading:
     """A reading on the confirmation's fresh seeds."""
-    return dataclasses.replace(r, name=f"{r.name}@fresh", seed_offset=FRESH_SEEDS)
+    return dataclasses.replace(r, name=fresh_name(r.name), seed_offset=FRESH_SEEDS)
 
 
 def random_walk(boundary: str) -> Reading:
@@ -187,11 +194,9 @@ def _seed_values(rec: Mapping[str, Any]) -> np.ndarray:
 
 def _cell_means(values: np.ndarray, n_targets: float) -> dict[str, np.ndarray]:
     """succ and D of cell means [..., cells] from per-seed values [..., cells, seeds, 2]."""
-    row = paper_row().values
     mean = values.mean(axis=-2)
     succ, tgt = mean[..., 0], mean[..., 1]
-    d = np.maximum(np.abs(succ - row["succ"]) / 100.0, np.abs(tgt - row["avg_tgt"]) / n_targets)
-    return {"succ": succ, "D": d}
+    return {"succ": succ, "D": score(succ, tgt, n_targets)}
 
 
 def _contrasts() -> list[tuple[str, dict[str, str]]]:
@@ -252,19 +257,8 @@ def factorial_effects(
 # --- the stage's data, tables and figure ---------------------------------------------------
 
 
-def _rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    out = []
-    for rec in records:
-        means = {}
-        for m in FULL_METRICS:
-            stat = _stat(rec, m)
-            v = None if stat is None else stat.get("mean")
-            means[m] = None if v is None or not np.isfinite(v) else float(v)
-        name = rec["where"]["reading"]
-        out.append(
-            {"reading": name, "score": distance(rec), "reference": rec["reference"], **means}
-        )
-    return out
+def _table_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    return [score_row(r, FULL_METRICS) for r in records]
 
 
 def build(profile: Profile, store: RunStore, seeds: int | None = None) -> dict[str, Any]:
@@ -279,19 +273,19 @@ def build(profile: Profile, store: RunStore, seeds: int | None = None) -> dict[s
         if (checks := [b for b in band if b["reading"] == name])
         and all(c["verdict"] == "reproduced" for c in checks)
     ]
-    rows = {r["reading"]: r for r in _rows(confirm)}
+    rows = {r["reading"]: r for r in _table_rows(confirm)}
     second = min(in_band, key=lambda n: rows[n]["score"], default=None)
     return {
         "factors": {f: list(levels) for f, levels in FACTORS.items()},
         "crossings": CROSSINGS,
         "fresh_seeds": [s.seed for s in st.confirm[0].specs] if st.confirm else [],
         "cells": factorial + st.records.get("crossed", []) + confirm,
-        "factorial": _rows(factorial),
+        "factorial": _table_rows(factorial),
         "effects": factorial_effects(factorial),
         "parents": list(st.parents),
-        "crossed": _rows(st.records.get("crossed", [])),
+        "crossed": _table_rows(st.records.get("crossed", [])),
         "selected": list(st.selected),
-        "confirm": _rows(confirm),
+        "confirm": _table_rows(confirm),
         "table3_band": band,
         "second_reading": second,
     }
@@ -301,19 +295,12 @@ def fresh_name(name: str) -> str:
     return f"{name}@fresh"
 
 
-DIGITS = {"succ": 1, "rate_tgt": 1, "avg_tgt": 2, "avg_rew": 0, "J_star": 2}
-
-
-def _fmt(v: float | None, digits: int) -> str:
-    return "—" if v is None else f"{v:.{digits}f}"
-
-
 def _score_table(rows: Sequence[Mapping[str, Any]]) -> str:
     header = ["cell", *FULL_METRICS, "D"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
-        cols = [_fmt(r.get(m), DIGITS.get(m, 2)) for m in FULL_METRICS]
-        lines.append("| " + " | ".join([r["reading"], *cols, _fmt(r["score"], 3)]) + " |")
+        cols = [fmt_metric(r.get(m), m) for m in FULL_METRICS]
+        lines.append("| " + " | ".join([r["reading"], *cols, fmt(r["score"], 3)]) + " |")
     return "\n".join(lines)
 
 
@@ -407,7 +394,7 @@ def held_markdown(data: Mapping[str, Any]) -> str:
     ]
     paper = paper_row().values["succ"]
     for h in held(data):
-        cols = [_fmt(h[k], 1) for k in ("screen", "confirmed", "random_walk")]
+        cols = [fmt(h[k], 1) for k in ("screen", "confirmed", "random_walk")]
         lines.append("| " + " | ".join([h["reading"], *cols, f"{paper:g}"]) + " |")
     return "Did the screen hold on fresh seeds at the full budget?\n\n" + "\n".join(lines)
 

@@ -9,7 +9,6 @@ Outputs: <results_dir>/readings/metrics.json.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -24,14 +23,13 @@ from mtsearch.experiments.grids import (
     SECTIONS,
     section_cells,
 )
-from mtsearch.experiments.readings_score import distance, paper_row
+from mtsearch.experiments.readings_score import fmt_metric, paper_row, score_row
 from mtsearch.experiments.sensitivity import (
     DEFAULT,
     Reading,
     Study,
     _band_checks,
     _records,
-    _stat,
     full_cells,
     load_study,
     run_study,
@@ -114,22 +112,7 @@ READINGS = (
 
 def scores(records: Sequence[Mapping[str, Any]], stage: str) -> list[dict[str, Any]]:
     """D of every cell of `stage`, in the plan's order (default first, references last)."""
-    out = []
-    for rec in records:
-        where = rec["where"]
-        if where.get("stage") != stage:
-            continue
-        d = distance(rec)
-        means = {m: _mean(rec, m) for m in FULL_METRICS}
-        name = where["reading"]
-        out.append({"reading": name, "score": d, "reference": rec["reference"], **means})
-    return out
-
-
-def _mean(record: Mapping[str, Any], metric: str) -> float | None:
-    stat = _stat(record, metric)
-    mean = None if stat is None else stat.get("mean")
-    return float(mean) if mean is not None and math.isfinite(mean) else None
+    return [score_row(r, FULL_METRICS) for r in records if r["where"].get("stage") == stage]
 
 
 def select_nearest(records: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
@@ -225,12 +208,6 @@ load_readings = functools.partial(load_study, STUDY)
 
 # --- markdown ------------------------------------------------------------------------------
 
-DIGITS = {"succ": 1, "rate_tgt": 1, "avg_tgt": 2, "avg_rew": 0, "J_star": 2}
-
-
-def _cell(v: float | None, metric: str) -> str:
-    return "—" if v is None else f"{v:.{DIGITS[metric]}f}"
-
 
 def _entropies(values: Sequence[float | None] | None) -> str:
     got = [v for v in values or [] if v is not None]
@@ -246,7 +223,7 @@ def _score_table(
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         d = "—" if r["score"] is None else f"{r['score']:.3f}"
-        cols = [_cell(r.get(m), m) for m in FULL_METRICS]
+        cols = [fmt_metric(r.get(m), m) for m in FULL_METRICS]
         ent = _entropies(entropy.get(r["reading"]))
         lines.append("| " + " | ".join([r["reading"], flips[r["reading"]], *cols, d, ent]) + " |")
     return "\n".join(lines)

@@ -12,6 +12,7 @@ from exp_fakes import fake_result
 from mtsearch.experiments import readings_study as rs
 from mtsearch.experiments import sensitivity as sens
 from mtsearch.experiments.grids import PAPER, QUICK, find_cell, section_cells, sections_of
+from mtsearch.experiments.readings_score import distance
 from mtsearch.paper import load_paper
 from mtsearch.runs import RunStore
 
@@ -59,10 +60,10 @@ def _rec(reading, succ, avg_tgt, stage="screen", reference=False):
 
 def test_distance_is_the_plans_score():
     s, t = PAPER_ROW["succ"], PAPER_ROW["avg_tgt"]
-    assert rs.distance(_rec("x", [s, s], [t, t])) == 0.0
-    assert rs.distance(_rec("x", [s - 20, s], [t, t])) == pytest.approx(0.10)
-    assert rs.distance(_rec("x", [s, s], [t - 3, t - 3])) == pytest.approx(3 / 15)
-    assert rs.distance(_rec("x", [], [t])) is None
+    assert distance(_rec("x", [s, s], [t, t])) == 0.0
+    assert distance(_rec("x", [s - 20, s], [t, t])) == pytest.approx(0.10)
+    assert distance(_rec("x", [s, s], [t - 3, t - 3])) == pytest.approx(3 / 15)
+    assert distance(_rec("x", [], [t])) is None
 
 
 def test_selection_takes_the_three_nearest_ranked_readings():
