@@ -12,9 +12,14 @@ from mtsearch.validation import fail, reject_unknown
 
 class ConfigMixin:
     """For frozen dataclasses. READING_DEFAULTS names the readings (SPEC §2.1) that stay out
-    of to_dict at their default, so keys made before a reading existed are unchanged."""
+    of to_dict at their default, so keys made before a reading existed are unchanged;
+    STORED_BEFORE does the same for fields whose new default differs from the stored runs'."""
 
     READING_DEFAULTS: ClassVar[Mapping[str, Any]] = {}
+    # Fields added after runs were stored, with the value those runs had: a stored spec without
+    # the field means that value, and at that value the field stays out of the run's key
+    # (mtsearch.runs.RunSpec), so the stored runs keep their keys.
+    STORED_BEFORE: ClassVar[Mapping[str, Any]] = {}
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as JSON values (tuples as lists)."""

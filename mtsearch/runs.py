@@ -27,6 +27,7 @@ import numpy as np
 from mtsearch.algos.configs import config_class
 from mtsearch.config import EnvConfig
 from mtsearch.locks import LockSet, LockTaken
+from mtsearch.readings import without_defaults
 from mtsearch.validation import check_int
 from mtsearch.version import code_version
 
@@ -106,10 +107,11 @@ class RunSpec:
         return f"{self.algo}-{self.key}"
 
     def to_dict(self) -> dict[str, Any]:
+        stored_before = config_class(self.algo).STORED_BEFORE
         return {
             "algo": self.algo,
             "env": self.env.to_dict(),
-            "algo_config": _jsonable(self.algo_config),
+            "algo_config": _jsonable(without_defaults(self.algo_config, stored_before)),
             "seed": self.seed,
         }
 
@@ -120,10 +122,11 @@ class RunSpec:
             raise ValueError(
                 f"RunSpec.from_dict: got {keys}; allowed exactly algo, env, algo_config, seed"
             )
+        stored_before = config_class(data["algo"]).STORED_BEFORE
         return cls(
             algo=data["algo"],
             env=EnvConfig.from_dict(dict(data["env"])),
-            algo_config=dict(data["algo_config"]),
+            algo_config={**stored_before, **dict(data["algo_config"])},
             seed=data["seed"],
         )
 

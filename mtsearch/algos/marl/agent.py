@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
-from mtsearch.algos.gru import gru_cell, gru_sequence
+from mtsearch.algos.gru import gru_cell
+from mtsearch.algos.marl.recurrence import gru_episodes
 
 Params = dict[str, torch.Tensor]
 
@@ -42,14 +44,38 @@ def init_linear(
     params[name + ".b"] = ((b * 2 - 1) * bound).to(device).requires_grad_()
 
 
+# Outputs up to this wide (the Q head's actions, the mixers' scalar V and Q) take NarrowLinear.
+_NARROW = 8
+
+
+class NarrowLinear(torch.autograd.Function):
+    """y = x·W + b for a layer with a few output columns, x [K, M, in], W [K, in, out].
+
+    MKL runs x·W with W [in, out] of 3 columns at about 1 G multiply-adds/s, and x·(Wᵀ)ᵀ with
+    Wᵀ contiguous several times faster; the weight gradient likewise as (dyᵀ·x)ᵀ, not xᵀ·dy.
+    """
+
+    @staticmethod
+    def forward(ctx, x, w, b):
+        w_t = w.transpose(1, 2).contiguous()
+        ctx.save_for_backward(x, w_t)
+        return torch.baddbmm(b, x, w_t.transpose(1, 2))
+
+    @staticmethod
+    def backward(ctx, dy):
+        x, w_t = ctx.saved_tensors
+        dx = torch.bmm(dy, w_t) if ctx.needs_input_grad[0] else None
+        dw = torch.bmm(dy.transpose(1, 2), x).transpose(1, 2)
+        return dx, dw, dy.sum(1, keepdim=True)
+
+
 def linear(p: Params, name: str, x: torch.Tensor) -> torch.Tensor:
     """x [K, ..., in] → [K, ..., out] with run k's weights."""
     w, b = p[name + ".w"], p[name + ".b"]
-    if x.dim() == 3:
-        return torch.baddbmm(b, x, w)
     shape = x.shape
-    y = torch.baddbmm(b, x.reshape(shape[0], -1, shape[-1]), w)
-    return y.reshape(*shape[:-1], w.shape[-1])
+    flat = x if x.dim() == 3 else x.reshape(shape[0], -1, shape[-1])
+    y = NarrowLinear.apply(flat, w, b) if w.shape[-1] <= _NARROW else torch.baddbmm(b, flat, w)
+    return y if x.dim() == 3 else y.reshape(*shape[:-1], w.shape[-1])
 
 
 def agent_cell(p: Params, gi: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
@@ -107,23 +133,25 @@ class RNNAgent:
         self,
         p: Params,
         x: torch.Tensor,
+        live: np.ndarray,
         head_w: torch.Tensor | None = None,
         target: tuple[Params, torch.Tensor | None] | None = None,
     ) -> tuple[tuple[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor] | None]:
-        """Whole episodes: x [K, T, R, in] → (q [K, T, R, A], hidden states [K, T, R, H]); with
-        target = (target params, their head weights) also the target network's, gradient-free.
+        """Whole episodes: x [K, T, R, in] → (q [K, T, R, A], hidden states [K, T, R, H]), the
+        recurrence on the rows `live` keeps (recurrence.live_rows); with target = (target
+        params, their head weights) also the target network's, gradient-free.
 
         fc1 of all steps is one matmul; the input projection and the recurrence of both
         networks are one fused op.
         """
         a = torch.relu(linear(p, "fc1", x))
         if target is None:
-            hidden, _ = gru_sequence(a, self._rnn(p))
+            hidden, _ = gru_episodes(a, self._rnn(p), live)
             return (self._seq_out(p, hidden, head_w), hidden), None
         p_t, head_w_t = target
         with torch.no_grad():
             a_t = torch.relu(linear(p_t, "fc1", x))
-        hidden, hidden_t = gru_sequence(a, self._rnn(p), (a_t, self._rnn(p_t)))
+        hidden, hidden_t = gru_episodes(a, self._rnn(p), live, (a_t, self._rnn(p_t)))
         with torch.no_grad():
             q_t = self._seq_out(p_t, hidden_t, head_w_t)
         return (self._seq_out(p, hidden, head_w), hidden), (q_t, hidden_t)

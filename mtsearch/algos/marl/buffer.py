@@ -74,10 +74,14 @@ class EpisodeBuffer:
         return self.size >= batch_size
 
     def sample(self, rngs: list[np.random.Generator], batch_size: int) -> Batch:
-        """Each run draws its own batch (no replacement); time is cut to the longest episode
-        of the drawn slots over all runs."""
+        """Each run draws its own batch (no replacement), ordered longest episode first; time
+        is cut to the longest episode of the drawn slots over all runs."""
         picks = np.stack([g.choice(self.size, batch_size, replace=False) for g in rngs])
-        t = max(int(self.lengths[:, picks.ravel()].max()), 1)
+        run_np = np.arange(self.n_runs)[:, None]
+        order = np.argsort(-self.lengths[run_np, picks], axis=1, kind="stable")
+        picks = np.take_along_axis(picks, order, axis=1)
+        lengths = self.lengths[run_np, picks]
+        t = max(int(lengths.max()), 1)
         idx = torch.as_tensor(picks, device=self.device)
         run = torch.arange(self.n_runs, device=self.device)[:, None]
         return Batch(
@@ -88,6 +92,7 @@ class EpisodeBuffer:
             terminated=self.terminated[run, idx, :t],
             mask=self.mask[run, idx, :t],
             noise=self.noise[run, idx],
+            lengths=lengths,
         )
 
     def attach(

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 from mtsearch.config_mixin import ConfigMixin
 from mtsearch.validation import check_bool, check_choice, check_int, check_real
 
 GAMES = ("search", "two-step", "matrix-qtran")
+# The Q trainers' numerics: 2 = this code (episodes sorted by length with ended rows out of
+# the recurrence, fused GRU gates, the narrow-layer matmuls, acting in numba); 1 = the code
+# the stored Table 5 runs were trained with, readable but no longer trainable.
+NUMERICS = 2
 
 
 @dataclass(frozen=True)
@@ -31,6 +36,9 @@ class QConfig(ConfigMixin):
     checkpoints: int = 51  # paper protocol: before training and after every M_e/50 episodes
     final_episodes: int = 500  # final protocol: greedy episodes of the trained policy
     game: str = "search"  # "search": the run's EnvConfig; else a published game (mtsearch.games)
+    numerics: int = NUMERICS
+
+    STORED_BEFORE: ClassVar[dict[str, Any]] = {"numerics": 1}
 
     def __post_init__(self) -> None:
         self._validate()
@@ -55,6 +63,7 @@ class QConfig(ConfigMixin):
         check_int(o, "episodes", self.episodes, self.checkpoints - 1)
         check_int(o, "final_episodes", self.final_episodes, 1)
         check_choice(o, "game", self.game, GAMES)
+        check_int(o, "numerics", self.numerics, 1, NUMERICS)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from mtsearch.algos.marl.agent import Params, RNNAgent
 from mtsearch.algos.marl.config import QConfig
 from mtsearch.algos.marl.controller import Controller
 from mtsearch.algos.marl.mixers import AgentOut, Batch
+from mtsearch.algos.marl.recurrence import live_rows
 from mtsearch.algos.optim import clip_coefficients, per_run
 
 
@@ -95,7 +96,8 @@ class QLearner:
             head_w = self.agent.head_weights(p, head_in).flatten(1, 2)
             with torch.no_grad():
                 head_w_t = self.agent.head_weights(p_t, head_in).flatten(1, 2)
-        (q, hidden), (q_t, hidden_t) = self.agent.sequence(p, x, head_w, (p_t, head_w_t))
+        live = live_rows(batch.lengths, n, t1)
+        (q, hidden), (q_t, hidden_t) = self.agent.sequence(p, x, live, head_w, (p_t, head_w_t))
 
         def per_episode(v: torch.Tensor) -> torch.Tensor:
             return v.reshape(k, t1, bt, n, -1).permute(0, 2, 1, 3, 4)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -17,7 +18,9 @@ from mtsearch.algos.marl.agent import Params, init_linear, linear, run_generator
 
 @dataclass
 class Batch:
-    """Sampled episodes, run axis first: T steps, T + 1 observation/state slots."""
+    """Sampled episodes, run axis first: T steps, T + 1 observation/state slots. The recurrence
+    drops rows whose episode has ended when each run's episodes come longest first (as the
+    buffer samples them); `lengths` defaults to the mask's."""
 
     obs: torch.Tensor  # [K, Bt, T+1, N, D]
     state: torch.Tensor  # [K, Bt, T+1, S]
@@ -26,6 +29,11 @@ class Batch:
     terminated: torch.Tensor  # [K, Bt, T], 1 only on a true (not time-limit) ending
     mask: torch.Tensor  # [K, Bt, T], 1 on real steps, 0 on padding
     noise: torch.Tensor  # [K, Bt] int64, MAVEN's latent (zeros for the others)
+    lengths: np.ndarray | None = None  # [K, Bt] int64, steps of each episode
+
+    def __post_init__(self) -> None:
+        if self.lengths is None:
+            self.lengths = self.mask.sum(-1).cpu().numpy().astype(np.int64)
 
     def select(self, runs: slice) -> Batch:
         """The same episodes for a block of runs only."""

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from mtsearch.algos.marl.buffer import EpisodeBuffer
+from mtsearch.algos.marl.config import NUMERICS
 from mtsearch.algos.marl.controller import env_gamma, epsilon_at
 from mtsearch.algos.marl.learner import QLearner
 from mtsearch.algos.partial import CHECKPOINT_EVERY, buffer_dir
@@ -104,8 +105,8 @@ def _play_game(policy: QGreedyPolicy, game: str, k: int, n_episodes: int) -> dic
 class QTrainer(PopulationTrainer):
     """Trains one population of runs of a QAlgorithm and turns it into RunResults."""
 
-    # 2: the learner statistics' curves.
-    PARTIAL_TRAINER, PARTIAL_VERSION = "q-population", 2
+    # 2: the learner statistics' curves; 3: numerics 2 (a numerics-1 partial cannot resume).
+    PARTIAL_TRAINER, PARTIAL_VERSION = "q-population", 3
     BUFFERED = True
 
     def __init__(
@@ -118,6 +119,14 @@ class QTrainer(PopulationTrainer):
         checkpoint_every: int = CHECKPOINT_EVERY,
     ) -> None:
         cfg = algo.config(specs[0])
+        if cfg.numerics != NUMERICS:
+            fail(
+                type(cfg).__name__,
+                "numerics",
+                cfg.numerics,
+                f"{NUMERICS} (numerics {cfg.numerics} is the earlier Q code of stored runs: they "
+                "load and report, but this code trains only its own numerics)",
+            )
         if cfg.episodes % cfg.envs_per_run:
             fail(type(cfg).__name__, "envs_per_run", cfg.envs_per_run, "a divisor of episodes")
         self.game = cfg.game

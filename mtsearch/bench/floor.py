@@ -1,0 +1,227 @@
+"""Train steps against their arithmetic (issue: §5.4 at the speed of its arithmetic).
+
+For each value-based baseline, one 5-seed train step (32 episodes per run, the paper's 3 × 15
+config): its multiply-adds, counted by code from the shapes of every matmul the step runs
+(`MacCounter`, a torch dispatch mode) on a batch of full-length episodes, then scaled to the
+steps a batch of the stored runs' episode lengths actually has; the rate of one large fp32
+matmul measured in the same run; their quotient, the floor; the measured step and the ratio.
+Every timing is the fastest of alternating rounds (the machine may be shared), one thread.
+Beside it the rollout: 5 seeds' ε-greedy episodes/s against the environment stepping alone.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import torch
+from torch.utils._python_dispatch import TorchDispatchMode
+
+from mtsearch.algos.marl.buffer import EpisodeBuffer
+from mtsearch.algos.marl.config import MavenConfig, QConfig, QMixConfig, QTranConfig
+from mtsearch.algos.marl.learner import QLearner
+from mtsearch.algos.marl.mixers import MavenMixer, NoMixer, QMixer, QTranBase, VDNMixer
+from mtsearch.alloc import reuse_freed_memory
+from mtsearch.config import EnvConfig
+from mtsearch.env import BatchedSearchEnv, observation_dim, state_dim
+
+SEEDS, BATCH, T_MAX = 5, 32, 400
+GEMM_N = 2048  # the rate's matmul: 2048 × 2048 × 2048
+ALGOS = {
+    "iql": (NoMixer, QConfig, 0),
+    "vdn": (VDNMixer, QConfig, 0),
+    "qmix": (QMixer, QMixConfig, 0),
+    "qtran": (QTranBase, QTranConfig, 0),
+    "maven": (MavenMixer, MavenConfig, 2),
+}
+GOAL_RATIO = 1.5
+
+aten = torch.ops.aten
+# (op, index of its first matrix): the product's MACs are a.numel() · b.shape[-1].
+_GEMMS = {aten.mm: 0, aten.bmm: 0, aten.addmm: 1, aten.baddbmm: 1, aten.addbmm: 1}
+_GEMMS.update({aten.baddbmm_: 1, aten.addmm_: 1, aten.addbmm_: 1})
+
+
+class MacCounter(TorchDispatchMode):
+    """Sums the multiply-adds of every matmul dispatched while active (autograd's too)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.macs = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        first = _GEMMS.get(func._overloadpacket)
+        if first is not None:
+            a, b = args[first], args[first + 1]
+            self.macs += a.numel() * b.shape[-1]
+        return func(*args, **(kwargs or {}))
+
+
+def stored_lengths(algo: str, root: str = "results/runs") -> np.ndarray | None:
+    """Training episode lengths of the stored Table 5 runs of `algo` (their second half, when
+    the buffer is full), pooled over seeds; None when none is stored."""
+    from mtsearch.runs import RunStore
+
+    store, out = RunStore(root), []
+    for path in sorted(store.root.glob(f"{algo}-*.json")) if store.root.exists() else []:
+        run = store.load_path(path)
+        if run.spec.env == EnvConfig() and "length" in run.curves:
+            lengths = np.asarray(run.curves["length"], dtype=np.int64)
+            out.append(lengths[len(lengths) // 2 :])
+    return np.concatenate(out) if out else None
+
+
+def filled_buffer(lengths: np.ndarray, device="cpu") -> EpisodeBuffer:
+    """BATCH episodes per run of random values with the given lengths [K, BATCH]; episodes
+    shorter than T_MAX end terminated."""
+    env = EnvConfig()
+    n, d, s = env.n_agents, observation_dim(env.n_agents), state_dim(env.n_agents, env.n_targets)
+    k = lengths.shape[0]
+    rng = np.random.default_rng(0)
+    steps = np.arange(T_MAX)
+    mask = (steps < lengths[..., None]).astype(np.float32)
+    buf = EpisodeBuffer(k, BATCH, T_MAX, n, d, s, device)
+    buf.insert(
+        {
+            "obs": rng.uniform(-1, 1, (k, BATCH, T_MAX + 1, n, d)).astype(np.float32),
+            "state": rng.uniform(-1, 1, (k, BATCH, T_MAX + 1, s)).astype(np.float32),
+            "actions": rng.integers(0, 3, (k, BATCH, T_MAX, n)) * mask[..., None].astype(int),
+            "reward": rng.normal(-3, 1, (k, BATCH, T_MAX)).astype(np.float32) * mask,
+            "terminated": ((steps == lengths[..., None] - 1) & (lengths[..., None] < T_MAX)).astype(
+                np.float32
+            ),
+            "mask": mask,
+            "noise": rng.integers(0, 2, (k, BATCH)),
+        }
+    )
+    return buf
+
+
+def _learner(algo: str, device) -> QLearner:
+    mixer, cfg_cls, noise = ALGOS[algo]
+    env = EnvConfig()
+    n = env.n_agents
+    return QLearner(
+        mixer,
+        cfg_cls(buffer_size=BATCH),
+        n,
+        env.n_actions,
+        observation_dim(n),
+        state_dim(n, env.n_targets),
+        list(range(SEEDS)),
+        [env.gamma] * SEEDS,
+        device,
+        noise,
+    )
+
+
+def gemm_rate() -> float:
+    """Multiply-adds per second of one large fp32 matmul (fastest of three)."""
+    a, b = torch.randn(GEMM_N, GEMM_N), torch.randn(GEMM_N, GEMM_N)
+    a @ b
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t0)
+    return GEMM_N**3 / best
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def _rollout_rates(device, rounds: int) -> dict[str, float]:
+    """5 seeds' rollout episodes/s (ε = 1, i.e. full-length episodes) against the env alone."""
+    env_cfg = EnvConfig()
+    lr = _learner("qmix", device)
+    env = BatchedSearchEnv(env_cfg, num_envs=SEEDS, seed=list(range(SEEDS)))
+    rngs = [np.random.default_rng(i) for i in range(SEEDS)]
+    roll = lambda: lr.controller.rollout(lr.params, [env], np.ones(SEEDS), rngs)  # noqa: E731
+    actions = np.random.default_rng(0).integers(0, env_cfg.n_actions, (T_MAX, SEEDS, 3))
+
+    def env_only() -> None:
+        env.reset()
+        for a in actions:
+            env.step(a)
+            if env.done.all():
+                break
+
+    best = {"rollout": float("inf"), "env": float("inf")}
+    roll(), env_only()
+    for _ in range(rounds):
+        best["rollout"] = min(best["rollout"], _timed(roll))
+        best["env"] = min(best["env"], _timed(env_only))
+    return {name: SEEDS / s for name, s in best.items()}
+
+
+def run(device: str = "cpu", rounds: int = 3) -> dict:
+    """Measure every Q-learner's floor and ratio, and the rollout (a few minutes)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    reuse_freed_memory()
+    try:
+        return _measure(torch.device(device), rounds)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _measure(device: torch.device, rounds: int) -> dict:
+    out: dict = {
+        "device": str(device),
+        "threads": 1,
+        "load_average_1min_at_start": os.getloadavg()[0],
+        "shape": {"seeds": SEEDS, "batch_episodes": BATCH, "max_steps": T_MAX},
+        "goal_ratio": GOAL_RATIO,
+        "algos": {},
+    }
+    rng = np.random.default_rng(0)
+    rate = gemm_rate()
+    rows = []
+    for algo in ALGOS:
+        stored = stored_lengths(algo)
+        full = np.full((SEEDS, BATCH), T_MAX)
+        real = full if stored is None else rng.choice(stored, (SEEDS, BATCH))
+        lr = _learner(algo, device)
+        batches = {}
+        for name, lengths in (("full", full), ("stored lengths", real)):
+            buf = filled_buffer(lengths, device)
+            batches[name] = buf.sample([np.random.default_rng(i) for i in range(SEEDS)], BATCH)
+        with MacCounter() as counter:
+            lr.train_step(batches["full"], 1)
+        per_step = counter.macs / full.sum()  # multiply-adds per episode step, all rows real
+        best = {name: float("inf") for name in batches}
+        for _ in range(rounds):
+            rate = max(rate, gemm_rate())
+            for name, batch in batches.items():
+                best[name] = min(best[name], _timed(lambda b=batch, lr=lr: lr.train_step(b, 1)))
+        res = {"gemm_mac_per_s": rate, "mac_per_episode_step": per_step}
+        for name, lengths in (("full", full), ("stored lengths", real)):
+            macs = per_step * lengths.sum()
+            floor = macs / rate
+            res[name] = {
+                "mean_length": float(lengths.mean()),
+                "macs": macs,
+                "floor_s": floor,
+                "step_s": best[name],
+                "ratio": best[name] / floor,
+            }
+            rows.append([f"{algo} 5-seed step, {name}: ratio to floor", best[name] / floor, "x"])
+        rows.append([f"{algo} 5-seed step, stored lengths", best["stored lengths"], "s"])
+        rows.append([f"{algo} floor, stored lengths", res["stored lengths"]["floor_s"], "s"])
+        res["lengths_from"] = "stored runs" if stored is not None else "none stored: full"
+        out["algos"][algo] = res
+    out["gemm_mac_per_s"] = rate
+    rates = _rollout_rates(device, rounds)
+    out["rollout_episodes_per_s_5_seeds"] = rates["rollout"]
+    out["env_alone_episodes_per_s_5_envs"] = rates["env"]
+    rows.insert(0, ["fp32 GEMM 2048^3, one thread", rate / 1e9, "G MAC/s"])
+    rows += [
+        ["rollout episodes/s, 5 seeds (eps = 1)", rates["rollout"], "1/s"],
+        ["env alone, same 5 envs", rates["env"], "1/s"],
+    ]
+    out["rows"] = rows
+    return out
