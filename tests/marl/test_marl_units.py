@@ -8,7 +8,7 @@ import torch
 
 from mtsearch.algos.marl.buffer import EpisodeBuffer
 from mtsearch.algos.marl.config import MavenConfig, QConfig, QMixConfig, QTranConfig
-from mtsearch.algos.marl.controller import Controller, epsilon_at, epsilon_greedy
+from mtsearch.algos.marl.controller import Controller, epsilon_at
 from mtsearch.algos.marl.learner import QLearner, next_q
 from mtsearch.algos.marl.mixers import (
     Batch,
@@ -186,18 +186,11 @@ def test_qmix_is_monotonic_in_every_agent_q():
     assert (q.grad >= 0).all() and (q.grad > 0).any()
 
 
-def test_epsilon_schedule_and_greedy_selection():
+def test_epsilon_schedule():
+    # The ε-greedy choice itself is tested with the acting kernel (test_marl_acting).
     np.testing.assert_allclose(
         epsilon_at(1.0, 0.05, 50_000, np.array([0, 25_000, 10**6])), [1.0, 0.525, 0.05]
     )
-    q = np.zeros((2, 1, 1, 3))
-    q[..., 2] = 1.0
-    rngs = [np.random.default_rng(0), np.random.default_rng(1)]
-    assert (epsilon_greedy(q, np.zeros(2), rngs) == 2).all()
-    picks = np.stack([epsilon_greedy(q, np.array([1.0, 0.0]), rngs) for _ in range(3000)])
-    counts = np.bincount(picks[:, 0].ravel(), minlength=3) / 3000
-    np.testing.assert_allclose(counts, [1 / 3] * 3, atol=0.04)  # ε = 1: uniform
-    assert (picks[:, 1] == 2).all()
 
 
 def test_agent_inputs_one_hot_id_and_last_action():

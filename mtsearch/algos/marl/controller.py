@@ -1,4 +1,5 @@
-"""ε-greedy multi-agent controller: one batched agent forward per step for K runs × E envs."""
+"""ε-greedy multi-agent controller: K runs × E envs play one episode, one numba call for
+the agents' forward and choice per step (acting.act_step) beside the envs' step."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
+from numba import njit
 
+from mtsearch.algos.marl.acting import act_step, acting_weights, exploration
 from mtsearch.algos.marl.agent import Params, RNNAgent
 
 
@@ -15,22 +18,6 @@ def epsilon_at(start: float, finish: float, anneal_time: int, t_env: np.ndarray)
     """PyMARL's linear schedule: start → finish over anneal_time env steps, then flat."""
     frac = np.minimum(np.asarray(t_env, dtype=np.float64) / anneal_time, 1.0)
     return start + (finish - start) * frac
-
-
-def epsilon_greedy(
-    q: np.ndarray, epsilon: np.ndarray, rngs: Sequence[np.random.Generator]
-) -> np.ndarray:
-    """q [K, E, N, A]; run k explores with probability epsilon[k], drawing from rngs[k]."""
-    greedy = q.argmax(-1)
-    if not np.any(epsilon > 0):
-        return greedy
-    out = np.empty_like(greedy)
-    n_actions = q.shape[-1]
-    for k, g in enumerate(rngs):
-        explore = g.random(greedy[k].shape) < epsilon[k]
-        random = g.integers(0, n_actions, size=greedy[k].shape)
-        out[k] = np.where(explore, random, greedy[k])
-    return out
 
 
 def env_gamma(env) -> float:
@@ -102,34 +89,50 @@ class Controller:
         ep["state"][:, :, 0] = np.stack([env.state() for env in envs], axis=1)
         total = np.zeros((k, e))
         live = np.ones((k, e), dtype=bool)
-        h = torch.zeros(k, e * n, self.agent.hidden_dim, device=self.device)
-        last = torch.full((k, e, n), -1, dtype=torch.int64, device=self.device)
         head_w = None
         if noise_dim:
             z = torch.as_tensor(ep["noise"], device=self.device)
             head_w = self.agent.head_weights(params, self.head_input(z, noise_dim))
             head_w = head_w.reshape(k, e * n, a_dim, self.agent.hidden_dim)
-        obs = obs0
+        weights = acting_weights(self.agent, params, e * n, head_w)
+        explore_u, explore_a = exploration(rngs, epsilon, (t_max, e, n), a_dim)
+        epsilon = np.asarray(epsilon, dtype=np.float64)
+        h = np.zeros((k, e * n, self.agent.hidden_dim), np.float32)
+        q = np.empty((k, e * n, a_dim), np.float32)
+        last = np.full((k, e, n), -1, dtype=np.int64)
         for t in range(t_max):
-            x = self.inputs(torch.as_tensor(obs, dtype=torch.float32, device=self.device), last)
-            q, h = self.agent.step(params, x.reshape(k, e * n, -1), h, head_w)
-            actions = epsilon_greedy(q.reshape(k, e, n, a_dim).cpu().numpy(), epsilon, rngs)
-            ep["actions"][:, :, t] = actions
-            ep["mask"][:, :, t] = live
-            obs_list, term_list = [], []
+            if t:
+                last = ep["actions"][:, :, t - 1]
+            acts = ep["actions"][:, :, t]
+            act_step(
+                ep["obs"][:, :, t],
+                last,
+                h,
+                *weights,
+                epsilon,
+                explore_u[:, t],
+                explore_a[:, t],
+                q,
+                acts,
+            )
             for j, env in enumerate(envs):
-                o, r, term, trunc, _ = env.step(actions[:, j])
-                obs_list.append(o)
-                term_list.append(term)
-                ep["reward"][:, j, t] = np.where(live[:, j], r, 0.0)
-                total[:, j] += np.where(live[:, j], r, 0.0)
-                done_now = np.asarray(term) | np.asarray(trunc)
-                ep["terminated"][:, j, t] = live[:, j] & np.asarray(term)
-                live[:, j] &= ~done_now
-            obs = np.stack(obs_list, axis=1)
-            ep["obs"][:, :, t + 1] = obs
-            ep["state"][:, :, t + 1] = np.stack([env.state() for env in envs], axis=1)
-            last = torch.as_tensor(actions, device=self.device)
+                o, r, term, trunc, _ = env.step(acts[:, j])
+                record_step(
+                    t,
+                    j,
+                    o,
+                    r,
+                    term,
+                    trunc,
+                    env.state(),
+                    live,
+                    total,
+                    ep["obs"],
+                    ep["state"],
+                    ep["reward"],
+                    ep["terminated"],
+                    ep["mask"],
+                )
             if not live.any():
                 break
         wall_ms = (time.perf_counter() - start) * 1000.0 / (k * e)
@@ -148,3 +151,37 @@ class Controller:
                 # Mean discovery step of the found targets; NaN when none was found.
                 records["discovery_step"] = np.where(hit, steps, 0.0).sum(-1) / hit.sum(-1)
         return ep, records
+
+
+@njit(cache=True)
+def record_step(
+    t,
+    j,
+    obs,
+    reward,
+    term,
+    trunc,
+    state,
+    live,
+    total,
+    ep_obs,
+    ep_state,
+    ep_reward,
+    ep_term,
+    ep_mask,
+):
+    """Env object j's step t into the padded episodes [K, E, ...]: mask = live before the
+    step; reward (also summed into total) and terminated only while live; obs and state of
+    t + 1 always (the final observation is the bootstrap's). live [K, E] is updated in place."""
+    for k in range(live.shape[0]):
+        if live[k, j]:
+            ep_mask[k, j, t] = 1.0
+            ep_reward[k, j, t] = reward[k]
+            total[k, j] += reward[k]
+            ep_term[k, j, t] = term[k]
+            live[k, j] = not (term[k] or trunc[k])
+        for i in range(obs.shape[1]):
+            for c in range(obs.shape[2]):
+                ep_obs[k, j, t + 1, i, c] = obs[k, i, c]
+        for c in range(state.shape[1]):
+            ep_state[k, j, t + 1, c] = state[k, c]

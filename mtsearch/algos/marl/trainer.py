@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from mtsearch.algos.marl.acting import act_step, acting_weights
 from mtsearch.algos.marl.buffer import EpisodeBuffer
 from mtsearch.algos.marl.controller import env_gamma, epsilon_at
 from mtsearch.algos.marl.learner import QLearner
@@ -46,36 +47,46 @@ class QGreedyPolicy:
         local = np.asarray(runs)
         runs = self.runs[local]
         lr = self.learner
-        self._flat = bool(np.all(runs == runs[0]))
-        sel = torch.as_tensor(runs[:1] if self._flat else runs, device=lr.device)
-        self._p = {n: p.detach()[sel] for n, p in lr.params.items()}
-        self._b = len(runs)
-        self._h = None
-        self._last = None
-        self._head = None
+        # One parameter set for B·N rows when every env plays the same run, else one per env.
+        flat = bool(np.all(runs == runs[0]))
+        sel = torch.as_tensor(runs[:1] if flat else runs, device=lr.device)
+        p = {n: t.detach()[sel] for n, t in lr.params.items()}
+        b, n = len(runs), lr.agent.n_agents
+        k, rows = (1, b * n) if flat else (b, n)
+        head = None
         if lr.noise_dim:
             # MAVEN plays with a fresh uniform latent per episode, as in training.
             z = np.array([self.rngs[i].integers(lr.noise_dim) for i in local])
-            z = torch.as_tensor(z, device=lr.device)
-            head_in = lr.controller.head_input(z, lr.noise_dim)  # [B, N, ·]
-            rows = head_in.reshape(1 if self._flat else self._b, -1, head_in.shape[-1])
-            self._head = lr.agent.head_weights(self._p, rows)
+            head_in = lr.controller.head_input(torch.as_tensor(z, device=lr.device), lr.noise_dim)
+            with torch.no_grad():
+                head = lr.agent.head_weights(p, head_in.reshape(k, rows, head_in.shape[-1]))
+        self._weights = acting_weights(lr.agent, p, rows, head)
+        self._h = np.zeros((k, rows, lr.agent.hidden_dim), np.float32)
+        self._q = np.empty((k, rows, lr.agent.n_actions), np.float32)
+        # ε = 0: the exploration draws are never read, so zeros stand in for them.
+        self._greedy = (
+            np.zeros(k),
+            np.zeros((k, rows // n, n)),
+            np.zeros((k, rows // n, n), np.int64),
+        )
+        self._last = np.full((b, n), -1, dtype=np.int64)
 
-    @torch.no_grad()
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
-        lr = self.learner
-        b, n, _ = obs.shape
-        if self._last is None:
-            self._last = torch.full((b, n), -1, dtype=torch.int64, device=lr.device)
-        o = torch.as_tensor(obs, dtype=torch.float32, device=lr.device)
-        x = lr.controller.inputs(o, self._last)
-        x = x.reshape(1, b * n, -1) if self._flat else x
-        if self._h is None:
-            self._h = x.new_zeros(x.shape[0], x.shape[1], lr.agent.hidden_dim)
-        q, self._h = lr.agent.step(self._p, x, self._h, self._head)
-        actions = q.reshape(b, n, -1).argmax(-1)
+        """Greedy actions [B, N] for obs [B, N, D], with acting.act_step at ε = 0."""
+        k, rows, _ = self._h.shape
+        shape = (k, rows // obs.shape[1], obs.shape[1])  # [K, E, N]: the B envs as runs or rows
+        actions = np.empty(obs.shape[:2], np.int64)
+        act_step(
+            obs.reshape(*shape, -1),
+            self._last.reshape(shape),
+            self._h,
+            *self._weights,
+            *self._greedy,
+            self._q,
+            actions.reshape(shape),
+        )
         self._last = actions
-        return actions.cpu().numpy().astype(np.int64)
+        return actions
 
 
 def _play_game(policy: QGreedyPolicy, game: str, k: int, n_episodes: int) -> dict:
