@@ -68,6 +68,10 @@ class Controller:
     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Play one episode in each of the K × E envs (envs: E objects of K envs, run k at k).
 
+        Each run explores with probability epsilon[k] from one block of draws of rngs[k] per
+        episode (acting.exploration, [T_max, E, N]: uniforms, then random actions), whatever
+        the episode's length. The agents act on the CPU whatever the device: parameters
+        off the CPU are copied once per episode (acting.acting_weights).
         Returns the padded episodes [K, E, ...] for the buffer and per-episode records.
         """
         k, e = self.n_runs, len(envs)
