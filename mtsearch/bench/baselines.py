@@ -199,7 +199,7 @@ def _measure(device: str, budget_s: float) -> dict:
     out["speedup_single_run"] = naive_s / sec[1, 1]
     out["speedup_5_seeds_batched"] = SEEDS * naive_s / population_step_s
 
-    # Rollout: 5 seeds × 1 env, one batched agent forward per step, ε = 1 (full episodes).
+    # Rollout: 5 seeds × 1 env, one acting kernel call per step, ε = 1 (full episodes).
     env = BatchedSearchEnv(env_cfg, num_envs=SEEDS, seed=list(range(SEEDS)))
     lr = QLearner(QMixer, cfg, n, 3, d, s, list(range(SEEDS)), [0.95] * SEEDS, device)
     rngs = [np.random.default_rng(i) for i in range(SEEDS)]

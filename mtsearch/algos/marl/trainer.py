@@ -1,7 +1,8 @@
 """The trainer of every value-based baseline, on the shared PopulationTrainer base.
 
-K runs of one algorithm train in lockstep: one buffer of K rings, one batched agent forward
-per rollout step, one batched train step (QLearner) per collected episode. Besides the partial
+K runs of one algorithm train in lockstep: one buffer of K rings, one numba call for all
+agents' forward and choice per rollout step (acting.act_step, also in greedy play), one
+batched train step (QLearner) per collected episode. Besides the partial
 file of every trainer, a task keeps its replay buffer in memmaps of its buffer folder; a later
 call with the same runs resumes bit for bit.
 """
