@@ -20,7 +20,25 @@ from mtsearch.validation import (
 START_MODES = ("distributed", "centralized")
 TARGET_MODES = (0, 1, 2, "mix")
 BOUNDARY_RULES = ("clip", "once", "reflect")  # SPEC §2.1 reading S6, docs/interpretations.md
-READING_DEFAULTS = {"boundary": BOUNDARY_RULES[0]}
+TARGET_MOTIONS = ("static", "random_walk", "drift", "evasive")  # SPEC §7
+# The fields of SPEC §7 (beyond the paper) at their defaults: today's static, obstacle-free task.
+BEYOND_DEFAULTS = {
+    "target_motion": TARGET_MOTIONS[0],
+    "target_max_speed": 0.1,
+    "target_accel_ratio": 0.05,
+    "current_speed": 0.1,
+    "current_heading": 0.0,
+    "drift_spread": math.pi / 4,
+    "drift_scale_min": 0.5,
+    "drift_scale_max": 1.5,
+    "evasion_radius": 25.0,
+    "evasion_speed": 0.5,
+    "n_obstacles": 0,
+    "obstacle_radius": 7.5,
+    "obstacle_gap": 7.5,
+}
+# Fields left out of to_dict at their default, so keys made before they existed are unchanged.
+READING_DEFAULTS = {"boundary": BOUNDARY_RULES[0], **BEYOND_DEFAULTS}
 
 _OWNER = "EnvConfig"
 
@@ -72,6 +90,21 @@ class EnvConfig(ConfigMixin):
     target_jitter: float = 5.0  # mode 0, deter=False: uniform ±jitter per axis
     fixed_targets: tuple[tuple[float, float], ...] | None = None  # mode 2 layout; None = built-in
     fixed_layout_seed: int = 20240101  # mode 2 built-in layout, independent of the run's seed
+    # SPEC §7, beyond the paper: moving targets (speeds in units per step, like V_R)...
+    target_motion: str = "static"  # static, random_walk, drift or evasive
+    target_max_speed: float = 0.1  # v_max of the random walk (and of evasive's walk)
+    target_accel_ratio: float = 0.05  # σ_a / v_max: the walk's velocity noise per step
+    current_speed: float = 0.1  # ‖c‖ of drift's current
+    current_heading: float = 0.0  # direction of c, radians counter-clockwise from east
+    drift_spread: float = math.pi / 4  # drift: each target's copy of c turns by U(-spread, spread)
+    drift_scale_min: float = 0.5  # drift: ... and is scaled by U(min, max)
+    drift_scale_max: float = 1.5
+    evasion_radius: float = 25.0  # R_e
+    evasion_speed: float = 0.5  # v_e, below V_R
+    # ... and circular obstacles.
+    n_obstacles: int = 0  # N_O
+    obstacle_radius: float = 7.5  # R_O
+    obstacle_gap: float = 7.5  # least edge-to-edge distance between two obstacles
 
     def __post_init__(self) -> None:
         # JSON gives lists; store tuples so the config stays hashable and frozen.
@@ -156,6 +189,51 @@ class EnvConfig(ConfigMixin):
                     f"a layout whose agents fit in the area (agent {k} would start at "
                     f"({x:.3g}, {y:.3g}), outside [0, {self.width}] x [0, {self.height}])",
                 )
+        self._validate_motion()
+        self._validate_obstacles()
+
+    def _validate_motion(self) -> None:
+        """SPEC §7's target speeds: the active mode's no faster than the agents, v_e strictly
+        slower; the other modes' only finite and non-negative (V_R may be changed alone)."""
+        o, m = _OWNER, self.target_motion
+        check_choice(o, "target_motion", m, TARGET_MOTIONS)
+        walk = m in ("random_walk", "evasive")
+        check_real(
+            o, "target_max_speed", self.target_max_speed, 0.0, self.speed if walk else math.inf
+        )
+        check_real(o, "target_accel_ratio", self.target_accel_ratio, 0.0)
+        check_real(o, "drift_spread", self.drift_spread, 0.0, math.pi)
+        check_real(o, "drift_scale_max", self.drift_scale_max, 0.0)
+        check_real(o, "drift_scale_min", self.drift_scale_min, 0.0, self.drift_scale_max)
+        # A drift velocity is the mean of c and a copy scaled by at most drift_scale_max.
+        fastest = 2 * self.speed / (1 + self.drift_scale_max) if m == "drift" else math.inf
+        check_real(o, "current_speed", self.current_speed, 0.0, fastest)
+        check_real(o, "current_heading", self.current_heading)
+        check_real(o, "evasion_radius", self.evasion_radius, 0.0)
+        v_e = self.speed if m == "evasive" else math.inf
+        check_real(o, "evasion_speed", self.evasion_speed, 0.0, v_e, hi_open=True)  # v_e < V_R
+
+    def _validate_obstacles(self) -> None:
+        """SPEC §7's obstacles: sizes, then a placement that must succeed within 1 000 draws."""
+        o = _OWNER
+        check_int(o, "n_obstacles", self.n_obstacles, 0, 64)
+        side = min(self.width, self.height)
+        check_real(o, "obstacle_radius", self.obstacle_radius, 0.0, side / 2, lo_open=True)
+        check_real(o, "obstacle_gap", self.obstacle_gap, 0.0)
+        if self.n_obstacles == 0:
+            return
+        from mtsearch.env.obstacles import MAX_DRAWS, placeable
+
+        if not placeable(self):
+            fail(
+                o,
+                "n_obstacles",
+                self.n_obstacles,
+                f"a number of circles of obstacle_radius = {self.obstacle_radius:g}, "
+                f"obstacle_gap = {self.obstacle_gap:g} apart edge to edge, at least "
+                f"obstacle_radius from the walls and obstacle_radius + avoidance_distance from "
+                f"every start, that {MAX_DRAWS} draws per circle place",
+            )
 
     @property
     def yaw_actions(self) -> tuple[float, ...]:

@@ -65,6 +65,15 @@ def normal(state):
 
 
 @njit(cache=True)
+def normal_pair(state):
+    """Two independent standard normals from one Box-Muller pair of uniforms (its cos and sin
+    halves): half the logarithms of two normal() calls."""
+    r = math.sqrt(-2.0 * math.log(1.0 - uniform(state)))
+    a = 2.0 * math.pi * uniform(state)
+    return r * math.cos(a), r * math.sin(a)
+
+
+@njit(cache=True)
 def gamma(state, shape):
     """Gamma(shape, 1) by Marsaglia-Tsang; shape < 1 uses the U^(1/shape) boost."""
     if shape < 1.0:

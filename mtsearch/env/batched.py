@@ -11,6 +11,7 @@ import numpy as np
 from mtsearch.config import EnvConfig
 from mtsearch.env import kernels as K
 from mtsearch.env.generator import MODE_CODES, base_layout, start_layout
+from mtsearch.env.motion import MOTION_CODES
 from mtsearch.env.types import EnvRecord, EnvState, EnvTables, Scratch
 from mtsearch.rng import new_streams
 
@@ -76,6 +77,22 @@ def param_row(config: EnvConfig) -> np.ndarray:
     p[K.P_AVOID2] = p[K.P_AVOID] * p[K.P_AVOID]
     p[K.P_ONCE] = 1.0 if config.boundary == "once" else 0.0
     p[K.P_REFLECT] = 1.0 if config.boundary == "reflect" else 0.0
+    # SPEC §7.
+    p[K.P_MOTION] = MOTION_CODES[config.target_motion]
+    p[K.P_VMAX] = config.target_max_speed
+    p[K.P_SIGMA] = config.target_accel_ratio * config.target_max_speed  # σ_a = ratio·v_max
+    p[K.P_EVADE_R2] = config.evasion_radius**2
+    p[K.P_VE] = config.evasion_speed
+    p[K.P_CUR_X] = config.current_speed * math.cos(config.current_heading)
+    p[K.P_CUR_Y] = config.current_speed * math.sin(config.current_heading)
+    p[K.P_SPREAD] = config.drift_spread
+    p[K.P_SCALE_LO] = config.drift_scale_min
+    p[K.P_SCALE_HI] = config.drift_scale_max
+    p[K.P_OBST_R] = config.obstacle_radius
+    p[K.P_OBST_R2] = config.obstacle_radius**2
+    p[K.P_GAP] = config.obstacle_gap
+    p[K.P_CLEAR] = config.obstacle_radius + config.avoidance_distance
+    p[K.P_INV_RV] = 1.0 / config.detection_radius
     return p
 
 
@@ -164,6 +181,7 @@ class BatchedSearchEnv:
         self.n_targets = first.n_targets
         self.n_actions = first.n_actions
         self.max_steps = first.max_steps
+        self.n_obstacles = first.n_obstacles
         self.seeds = tuple(seeds)
         self.streams = tuple(streams)
         n, m = self.n_agents, self.n_targets
@@ -188,6 +206,8 @@ class BatchedSearchEnv:
             t_max=self.max_steps,
             n_actions=self.n_actions,
             rules=bool(params[:, [K.P_ONCE, K.P_REFLECT]].any()),
+            motion=bool(params[:, K.P_MOTION].any()),
+            obstacles=self.n_obstacles > 0,
         )
         m_pad = int(K.live_padded(m))
         self._state = EnvState(
@@ -206,13 +226,17 @@ class BatchedSearchEnv:
             n_live=np.zeros(n_batch, dtype=np.int64),
             rings=np.zeros((n_batch, n), dtype=np.int64),
             rng=new_streams(seeds, streams),
+            target_vel=np.zeros((n_batch, m, 2)),
+            obstacles=np.zeros((n_batch, self.n_obstacles, 2)),
+            contacts=np.zeros(n_batch, dtype=np.int64),
         )
         self._scratch = Scratch(
             push=np.zeros((n_batch, n, 2)),
             yawed=np.zeros((3, n, n_batch)),
             moved=np.zeros((K.N_MOVED, n_batch)),
+            prev=np.zeros((K.N_PLANES, n, n_batch)),
         )
-        self._obs_shape = (n_batch, n, K.observation_dim(n))
+        self._obs_shape = (n_batch, n, K.observation_dim(n, self.n_obstacles))
         self._all = np.ones(n_batch, dtype=np.bool_)
         self._started = False
         self._link()
@@ -257,7 +281,7 @@ class BatchedSearchEnv:
             raise _bad("num_envs", num_envs, f"None or len(config) = {len(configs)}")
         first = configs[0]
         for b, c in enumerate(configs):
-            for name in ("n_agents", "n_targets", "max_steps", "n_actions"):
+            for name in ("n_agents", "n_targets", "max_steps", "n_actions", "n_obstacles"):
                 if getattr(c, name) != getattr(first, name):
                     raise _bad(
                         f"config[{b}].{name}",
@@ -269,11 +293,11 @@ class BatchedSearchEnv:
     # Sizes -----------------------------------------------------------------------------------
     @property
     def observation_dim(self) -> int:
-        return K.observation_dim(self.n_agents)
+        return K.observation_dim(self.n_agents, self.n_obstacles)
 
     @property
     def state_dim(self) -> int:
-        return K.state_dim(self.n_agents, self.n_targets)
+        return K.state_dim(self.n_agents, self.n_targets, self.n_obstacles)
 
     # Episode control -------------------------------------------------------------------------
     def reset(self, mask: Any = None) -> np.ndarray:
@@ -388,9 +412,12 @@ class BatchedSearchEnv:
         found: Any = None,
         t: Any = None,
         contact: Any = None,
+        target_vel: Any = None,
+        obstacles: Any = None,
     ) -> np.ndarray:
-        """Place agents, headings, targets, found flags, time and boundary contact flags
-        (`contact`, SPEC §2.1 S6) exactly; returns obs.
+        """Place agents, headings, targets, found flags, time, boundary contact flags
+        (`contact`, SPEC §2.1 S6), target velocities and obstacle centres (SPEC §7) exactly;
+        returns obs. Obstacles are taken as given (the placement rules are reset's).
 
         Each argument may have the full batch shape or lack the batch axis (then it applies
         to every env); one left out (None) keeps its value. Targets newly marked found get
@@ -418,6 +445,10 @@ class BatchedSearchEnv:
             found = self._array("found", found, (b, m), np.bool_)
         if contact is not None:
             contact = self._array("contact", contact, (b, n), np.bool_)
+        if target_vel is not None:
+            target_vel = self._array("target_vel", target_vel, (b, m, 2), np.float64)
+        if obstacles is not None:
+            obstacles = self._points("obstacles", obstacles, self.n_obstacles)
 
         if not self._started:
             self.reset()
@@ -438,6 +469,10 @@ class BatchedSearchEnv:
             s.found[...] = found
         if contact is not None:
             self._contact[...] = contact
+        if target_vel is not None:
+            s.target_vel[...] = target_vel
+        if obstacles is not None:
+            s.obstacles[...] = obstacles
         s.sensor[...] = 0.0
         s.terminated[...] = s.found.all(axis=1)
         s.truncated[...] = False
@@ -523,6 +558,21 @@ class BatchedSearchEnv:
     @property
     def truncated(self) -> np.ndarray:
         return self._view(self._state.truncated)
+
+    @property
+    def target_vel(self) -> np.ndarray:
+        """[B, M, 2] target velocities (SPEC §7; zero for static targets)."""
+        return self._view(self._state.target_vel)
+
+    @property
+    def obstacles(self) -> np.ndarray:
+        """[B, K, 2] obstacle centres of the episodes (SPEC §7), radius config.obstacle_radius."""
+        return self._view(self._state.obstacles)
+
+    @property
+    def contacts(self) -> np.ndarray:
+        """[B] obstacle contacts (moves not made) of each episode so far (SPEC §7)."""
+        return self._view(self._state.contacts)
 
     @property
     def sensor(self) -> np.ndarray:

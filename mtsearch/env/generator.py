@@ -35,19 +35,23 @@ def jittered_layout(rng, base, jitter, width, height, out):
 
 @njit(cache=True)
 def episode_targets(rng, mode, deter, jitter, mix_prob_mode0, width, height, base, out):
-    """Targets of one episode; base is the run's mode-0 layout (or the fixed mode-2 layout)."""
+    """Targets of one episode; base is the run's mode-0 layout (or the fixed mode-2 layout).
+    Returns whether the layout was drawn uniformly (mode 1), which obstacles redraw from."""
     if mode == 3:
         # The mixture always jitters mode 0 (SPEC §1: the paper's experiments).
         if uniform(rng) < mix_prob_mode0:
             jittered_layout(rng, base, jitter, width, height, out)
-        else:
-            uniform_layout(rng, width, height, out)
-    elif mode == 1:
+            return False
         uniform_layout(rng, width, height, out)
-    elif mode == 0 and not deter:
+        return True
+    if mode == 1:
+        uniform_layout(rng, width, height, out)
+        return True
+    if mode == 0 and not deter:
         jittered_layout(rng, base, jitter, width, height, out)
     else:
         out[:, :] = base
+    return False
 
 
 def layout_from_seed(seed: int, n_targets: int, width: float, height: float) -> np.ndarray:

@@ -30,6 +30,8 @@ import math
 from numba import njit, prange, uint64
 
 from mtsearch.env.generator import episode_targets
+from mtsearch.env.motion import DRIFT, drift_velocities, move_targets
+from mtsearch.env.obstacles import inside, keep_out, place_episode, sense
 from mtsearch.env.types import EnvState, EnvTables, Scratch, StepOut
 from mtsearch.rng import uniform
 
@@ -73,7 +75,23 @@ P_REFLECT = 36
 # The odor of each of the RING_SETS ring bit sets of _scan (bit 5 masked off), columns 37..68.
 P_ODOR_TABLE = 37
 RING_SETS = 32
-N_PARAMS = P_ODOR_TABLE + RING_SETS
+# SPEC §7 (beyond the paper), after the table so that the columns above keep their places.
+P_MOTION = P_ODOR_TABLE + RING_SETS  # target motion code (motion.MOTION_CODES)
+P_VMAX = P_MOTION + 1  # v_max
+P_SIGMA = P_MOTION + 2  # σ_a
+P_EVADE_R2 = P_MOTION + 3  # R_e²
+P_VE = P_MOTION + 4  # v_e
+P_CUR_X = P_MOTION + 5  # the current c of drift
+P_CUR_Y = P_MOTION + 6
+P_SPREAD = P_MOTION + 7
+P_SCALE_LO = P_MOTION + 8
+P_SCALE_HI = P_MOTION + 9
+P_OBST_R = P_MOTION + 10  # R_O
+P_OBST_R2 = P_MOTION + 11  # R_O²
+P_GAP = P_MOTION + 12  # least edge-to-edge distance of two obstacles
+P_CLEAR = P_MOTION + 13  # R_O + D_a: least distance of a centre from a start
+P_INV_RV = P_MOTION + 14  # 1 / R_v of the obstacle sensor
+N_PARAMS = P_MOTION + 15
 
 # Planes of the agent state agents[N_PLANES, N, B].
 A_X = 0
@@ -111,14 +129,16 @@ COMPONENTS = ("movement", "odor", "find", "all_found", "boundary", "collision", 
 N_COMPONENTS = len(COMPONENTS)
 
 
-def observation_dim(n_agents: int) -> int:
-    """Per-agent observation length: pose 4, others 2(N-1), sensor, odor, found, time."""
-    return 2 * n_agents + 6
+def observation_dim(n_agents: int, n_obstacles: int = 0) -> int:
+    """Per-agent observation length: pose 4, others 2(N-1), sensor, odor, found, time; with
+    obstacles the sensor of SPEC §7 (distance, bearing cos and sin) after them."""
+    return 2 * n_agents + 6 + (3 if n_obstacles > 0 else 0)
 
 
-def state_dim(n_agents: int, n_targets: int) -> int:
-    """Global state length: every agent's pose, every target's (x, y, found), time."""
-    return 4 * n_agents + 3 * n_targets + 1
+def state_dim(n_agents: int, n_targets: int, n_obstacles: int = 0) -> int:
+    """Global state length: every agent's pose, every target's (x, y, found), time, then
+    every obstacle's (x, y, radius) (SPEC §7)."""
+    return 4 * n_agents + 3 * n_targets + 1 + 3 * n_obstacles
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -255,17 +275,36 @@ def reset_kernel(env, mask):
             agents[A_SIN, i, b] = math.sin(h0)
             agents[A_CONTACT, i, b] = 0.0
             s.sensor[b, i] = 0.0
-        episode_targets(
+        width, height = params[p, P_WIDTH], params[p, P_HEIGHT]
+        radius = params[p, P_OBST_R]
+        if tables.obstacles:
+            # SPEC §7: the obstacles first, from the episode's stream, then targets outside them.
+            gap, clear = params[p, P_GAP], params[p, P_CLEAR]
+            place_episode(
+                s.rng[b], width, height, radius, gap, tables.start[b], clear, s.obstacles[b]
+            )
+        drew_uniform = episode_targets(
             s.rng[b],
             int(params[p, P_MODE]),
             params[p, P_DETER] != 0.0,
             params[p, P_JITTER],
             params[p, P_MIX],
-            params[p, P_WIDTH],
-            params[p, P_HEIGHT],
+            width,
+            height,
             tables.base[b],
             s.target_pos[b],
         )
+        if tables.obstacles:
+            keep_out(s.rng[b], drew_uniform, s.obstacles[b], radius, width, height, s.target_pos[b])
+        if tables.motion:
+            s.target_vel[b] = 0.0  # SPEC §7: walks start at rest
+            if int(params[p, P_MOTION]) == DRIFT:
+                cur_x, cur_y = params[p, P_CUR_X], params[p, P_CUR_Y]
+                lo, hi = params[p, P_SCALE_LO], params[p, P_SCALE_HI]
+                drift_velocities(
+                    s.rng[b], cur_x, cur_y, params[p, P_SPREAD], lo, hi, s.target_vel[b]
+                )
+        s.contacts[b] = 0
         for j in range(n_targets):
             s.found[b, j] = False
             s.found_step[b, j] = -1
@@ -337,10 +376,30 @@ def observe_kernel(tables, state, obs, sensor_out, odor_out):
 
 
 @njit(cache=True, error_model="numpy")
+def observe_obstacles(tables, state, obs):
+    """The obstacle sensor of SPEC §7 into the last 3 columns of every agent's observation."""
+    agents, obstacles = state.agents, state.obstacles
+    col = obs.shape[2] - 3
+    for b in range(obs.shape[0]):
+        p = tables.pidx[b]
+        radius = tables.params[p, P_OBST_R]
+        inv_rv = tables.params[p, P_INV_RV]
+        for i in range(agents.shape[1]):
+            x, y = agents[A_X, i, b], agents[A_Y, i, b]
+            c, s = agents[A_COS, i, b], agents[A_SIN, i, b]
+            near, cos_b, sin_b = sense(x, y, c, s, obstacles[b], radius, inv_rv)
+            obs[b, i, col] = near
+            obs[b, i, col + 1] = cos_b
+            obs[b, i, col + 2] = sin_b
+
+
+@njit(cache=True, error_model="numpy")
 def observe_into(env, obs):
     """observe_kernel from Python: the current observations of every env into obs."""
     s = env.state
     observe_kernel(env.tables, s, obs, s.sensor, s.odor)
+    if env.tables.obstacles:
+        observe_obstacles(env.tables, s, obs)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -356,6 +415,18 @@ def _closest(agents, moved):
                 dy = agents[A_Y, i, b] - agents[A_Y, j, b]
                 d2 = dx * dx + dy * dy
                 moved[M_CLOSEST2, b] = min(moved[M_CLOSEST2, b], d2)
+
+
+@njit(cache=True, error_model="numpy")
+def _closest_pair(b, agents):
+    """The smallest squared distance of a pair of agents in env b alone."""
+    closest = math.inf
+    for i in range(agents.shape[1]):
+        for j in range(i + 1, agents.shape[1]):
+            dx = agents[A_X, i, b] - agents[A_X, j, b]
+            dy = agents[A_Y, i, b] - agents[A_Y, j, b]
+            closest = min(closest, dx * dx + dy * dy)
+    return closest
 
 
 # Not inlined: compiled inside step_kernel the loop does not vectorize (LLVM then sees it
@@ -447,6 +518,49 @@ def _move_rules(done, envp, yawed, agents, moved):
     _closest(agents, moved)
 
 
+@njit(cache=True, error_model="numpy")
+def _block(b, p, params, state, prev):
+    """SPEC §7: every agent of env b that ended inside an obstacle gets back its position (and
+    boundary contact) from before the step; its heading keeps the step's turn, as at the
+    boundary (SPEC §1 step 2), so it can turn away. Returns how many did."""
+    agents, obstacles = state.agents, state.obstacles[b]
+    radius2 = params[p, P_OBST_R2]
+    n = 0
+    for i in range(agents.shape[1]):
+        if inside(agents[A_X, i, b], agents[A_Y, i, b], obstacles, radius2) >= 0:
+            agents[A_X, i, b] = prev[A_X, i, b]
+            agents[A_Y, i, b] = prev[A_Y, i, b]
+            agents[A_CONTACT, i, b] = prev[A_CONTACT, i, b]
+            n += 1
+    return n
+
+
+@njit(cache=True, error_model="numpy")
+def _move_live(b, p, params, state):
+    """SPEC §7: env b's live targets move, after the agents' move and before steps 3-6."""
+    s = state
+    n = s.n_live[b]
+    motion = (params[p, P_VMAX], params[p, P_SIGMA], params[p, P_EVADE_R2], params[p, P_VE])
+    move_targets(
+        int(params[p, P_MOTION]),
+        s.rng[b],
+        motion,
+        params[p, P_WIDTH],
+        params[p, P_HEIGHT],
+        s.agents[A_X],
+        s.agents[A_Y],
+        b,
+        s.obstacles[b],
+        params[p, P_OBST_R],
+        s.target_pos[b],
+        s.target_vel[b],
+        s.live[b],
+        s.live_xy[b],
+        n,
+    )
+    _pad(b, s.live_xy, n)
+
+
 # Not inlined: rarely run, and kept out of step_kernel's main loop it leaves that loop leaner.
 @njit(cache=True, error_model="numpy")
 def _avoid(b, p, params, envp, agents, push):
@@ -518,6 +632,10 @@ def step_kernel(actions, tables, state, scratch, out):
             yawed[0, i, b] = tables.yaw[p, a, 0]
             yawed[1, i, b] = tables.yaw[p, a, 1]
             yawed[2, i, b] = tables.yaw[p, a, 2]
+    if tables.obstacles:
+        # SPEC §7: a move into an obstacle keeps this position (and contact flag).
+        for plane in (A_X, A_Y, A_CONTACT):
+            scratch.prev[plane] = agents[plane]
     # 1-2. Turn, move, clip to the area, every env at once; a clipped move costs r_p (once per
     # contact under "once").
     if tables.rules:
@@ -535,14 +653,28 @@ def step_kernel(actions, tables, state, scratch, out):
                 out.components[b, c] = 0.0
             continue
 
+        # SPEC §7: a move that ended inside an obstacle is not made and costs r_o = r_p (a
+        # clipped move ends on the edge, outside every obstacle: it never pays twice); then
+        # the live targets move.
+        blocked = 0
+        if tables.obstacles:
+            blocked = _block(b, p, params, s, scratch.prev)
+            s.contacts[b] += blocked
+            if blocked:
+                moved[M_CLOSEST2, b] = _closest_pair(b, agents)  # _move's is of the moves
+        if tables.motion and params[p, P_MOTION] != 0.0:
+            _move_live(b, p, params, s)
+
         # 3-4. Collision penalty and avoidance push, both from the positions after the move.
         # Pairs farther apart than D_a neither collide nor push: only when _closest found a pair
         # closer the pairs are gone through one by one.
         collision = 0.0
         if moved[M_CLOSEST2, b] < params[p, P_AVOID2]:
             collision = _avoid(b, p, params, envp, agents, push)
+            if tables.obstacles:
+                _block(b, p, params, s, scratch.prev)  # a push is no move: undone, not counted
 
-        n_paid = moved[M_PAID, b]
+        n_paid = moved[M_PAID, b] + blocked
         boundary = params[p, P_RP] * n_paid if n_paid > 0 else 0.0
 
         # 5. Detection on the final positions: draws only for live targets within R_v of some
@@ -622,6 +754,8 @@ def step_kernel(actions, tables, state, scratch, out):
 
     # One pass writes the fresh outputs of every env, finished or not.
     observe_kernel(tables, state, out.obs, out.sensor, out.odor)
+    if tables.obstacles:
+        observe_obstacles(tables, state, out.obs)
 
 
 @njit(cache=True, error_model="numpy")
@@ -650,6 +784,8 @@ def _step_chunk(env, actions, out, lo, hi):
         t.t_max,
         t.n_actions,
         t.rules,
+        t.motion,
+        t.obstacles,
     )
     state = EnvState(
         s.agents[:, :, lo:hi],
@@ -667,8 +803,11 @@ def _step_chunk(env, actions, out, lo, hi):
         s.n_live[lo:hi],
         s.rings[lo:hi],
         s.rng[lo:hi],
+        s.target_vel[lo:hi],
+        s.obstacles[lo:hi],
+        s.contacts[lo:hi],
     )
-    scratch = Scratch(w.push[lo:hi], w.yawed[:, :, lo:hi], w.moved[:, lo:hi])
+    scratch = Scratch(w.push[lo:hi], w.yawed[:, :, lo:hi], w.moved[:, lo:hi], w.prev[:, :, lo:hi])
     part = StepOut(
         out.reward[lo:hi],
         out.components[lo:hi],
@@ -699,7 +838,8 @@ def step_kernel_parallel(env, n_chunks, actions, reward, components, obs, sensor
 
 @njit(cache=True, error_model="numpy")
 def state_kernel(env, out):
-    """Global state [B, S]: agents' (x/m, y/n, cos φ, sin φ), targets' (x/m, y/n, found), t/T."""
+    """Global state [B, S]: agents' (x/m, y/n, cos φ, sin φ), targets' (x/m, y/n, found), t/T,
+    obstacles' (x/m, y/n, R_O/m) (SPEC §7)."""
     tables, s = env.tables, env.state
     agents, target_pos, found = s.agents, s.target_pos, s.found
     n_agents, n_batch = agents.shape[1], agents.shape[2]
@@ -721,3 +861,9 @@ def state_kernel(env, out):
             out[b, k + 2] = 1.0 if found[b, j] else 0.0
             k += 3
         out[b, k] = s.t[b] / tables.t_max
+        radius = tables.params[p, P_OBST_R] * inv_w
+        for q in range(s.obstacles.shape[1]):
+            out[b, k + 1] = s.obstacles[b, q, 0] * inv_w
+            out[b, k + 2] = s.obstacles[b, q, 1] * inv_h
+            out[b, k + 3] = radius
+            k += 3

@@ -1,7 +1,8 @@
 """One search episode in plain Python loops: the test oracle and the benchmark baseline.
 
-Written from the paper and SPEC §1 directly off an EnvConfig, sharing only the RNG functions
-with the kernels, so it consumes the same draws in the same order (see kernels.py).
+Written from the paper and SPEC §1 (and §7's moving targets and obstacles) directly off an
+EnvConfig, sharing only the RNG functions with the kernels, so it consumes the same draws in
+the same order (see kernels.py, motion.py and obstacles.py).
 """
 
 from __future__ import annotations
@@ -15,7 +16,10 @@ from mtsearch.env import kernels as K
 from mtsearch.env.generator import LAYOUT_STREAM
 from mtsearch.env.kernels import COMPONENTS
 from mtsearch.env.types import EnvState
-from mtsearch.rng import seed_stream, uniform
+from mtsearch.rng import normal_pair, seed_stream, uniform
+
+MAX_DRAWS = 1000  # SPEC §7: draws per obstacle before a layout starts over
+OUTSIDE = 1.0 + 1e-12  # a point put on a rim lands a hair outside it
 
 
 def _wrap(phi: float) -> float:
@@ -24,6 +28,19 @@ def _wrap(phi: float) -> float:
 
 def _clip(v: float, hi: float) -> float:
     return min(max(v, 0.0), hi)
+
+
+def _d2(x: float, y: float, a: float, b: float) -> float:
+    return (x - a) * (x - a) + (y - b) * (y - b)
+
+
+def _mirror(v: float, u: float, hi: float) -> tuple[float, float]:
+    """Position v reflected back into [0, hi] at a wall, its velocity u flipped if so."""
+    if v < 0.0:
+        return -v, -u
+    if v > hi:
+        return 2.0 * hi - v, -u
+    return v, u
 
 
 def _stream(seed: int, stream: int) -> np.ndarray:
@@ -65,6 +82,8 @@ class ReferenceEnv:
         self.pos = [list(p) for p in start_positions(c)]
         self.heading = [_wrap(c.initial_heading)] * c.n_agents
         self._unit_headings()
+        # SPEC §7: the obstacles first, then the targets, kept out of them.
+        self.obstacles = self._place_obstacles() if c.n_obstacles else []
         mode = c.target_mode
         if mode == "mix":
             mode = 0 if uniform(self.rng) < c.mix_prob_mode0 else 1
@@ -77,6 +96,12 @@ class ReferenceEnv:
             self.targets = [self._jittered(p) for p in self.base]
         else:
             self.targets = [list(p) for p in self.base]
+        for p in self.targets:
+            self._keep_out(p, redraw=mode == 1)
+        self.vel = [[0.0, 0.0] for _ in range(c.n_targets)]  # walks start at rest
+        if c.target_motion == "drift":
+            self.vel = [self._drift_velocity() for _ in range(c.n_targets)]
+        self.contacts = 0
         self.found = [False] * c.n_targets
         self.found_step = [-1] * c.n_targets
         self.t = 0
@@ -86,8 +111,71 @@ class ReferenceEnv:
         self.odor = self._odor()
         return self.observe()
 
+    def _place_obstacles(self) -> list[list[float]]:
+        """SPEC §7: centres uniform R_O from the walls, 2·R_O + gap apart, R_O + D_a from the
+        starts; MAX_DRAWS draws per obstacle, else the layout starts over."""
+        c = self.cfg
+        r = c.obstacle_radius
+        starts = start_positions(c)
+        while True:
+            placed: list[list[float]] = []
+            for _ in range(c.n_obstacles):
+                for _ in range(MAX_DRAWS):
+                    x = r + uniform(self.rng) * (c.width - 2.0 * r)
+                    y = r + uniform(self.rng) * (c.height - 2.0 * r)
+                    near = (r + c.avoidance_distance) * (r + c.avoidance_distance)
+                    apart = (2.0 * r + c.obstacle_gap) * (2.0 * r + c.obstacle_gap)
+                    if all(_d2(x, y, a, b) >= near for a, b in starts) and all(
+                        _d2(x, y, a, b) >= apart for a, b in placed
+                    ):
+                        placed.append([x, y])
+                        break
+                else:
+                    break
+            if len(placed) == c.n_obstacles:
+                return placed
+
+    def _inside(self, x: float, y: float) -> int:
+        r2 = self.cfg.obstacle_radius**2
+        for k, (a, b) in enumerate(self.obstacles):
+            if _d2(x, y, a, b) < r2:
+                return k
+        return -1
+
+    def _keep_out(self, p: list[float], redraw: bool) -> None:
+        """A target inside an obstacle: redrawn (uniform layouts) or put on the rim."""
+        k = self._inside(*p)
+        while k >= 0 and redraw:
+            p[:] = self._uniform_point(self.rng)
+            k = self._inside(*p)
+        if k >= 0:
+            a, b = self.obstacles[k]
+            d = math.hypot(p[0] - a, p[1] - b)
+            ux, uy = ((p[0] - a) / d, (p[1] - b) / d) if d > 0 else (1.0, 0.0)
+            r = self.cfg.obstacle_radius
+            p[:] = [a + r * OUTSIDE * ux, b + r * OUTSIDE * uy]
+
+    def _drift_velocity(self) -> list[float]:
+        """SPEC §7 (DSSE): the mean of c and a copy of c turned and scaled at random."""
+        c = self.cfg
+        cx = c.current_speed * math.cos(c.current_heading)
+        cy = c.current_speed * math.sin(c.current_heading)
+        turn = c.drift_spread * (2.0 * uniform(self.rng) - 1.0)
+        scale = c.drift_scale_min + (c.drift_scale_max - c.drift_scale_min) * uniform(self.rng)
+        rx = scale * (cx * math.cos(turn) - cy * math.sin(turn))
+        ry = scale * (cx * math.sin(turn) + cy * math.cos(turn))
+        return [0.5 * (cx + rx), 0.5 * (cy + ry)]
+
     def set_state(
-        self, agent_pos=None, heading=None, target_pos=None, found=None, t=None, contact=None
+        self,
+        agent_pos=None,
+        heading=None,
+        target_pos=None,
+        found=None,
+        t=None,
+        contact=None,
+        target_vel=None,
+        obstacles=None,
     ):
         if agent_pos is not None:
             self.pos = [[float(x), float(y)] for x, y in agent_pos]
@@ -107,6 +195,10 @@ class ReferenceEnv:
             self.found = [bool(f) for f in found]
         if contact is not None:
             self.contact = [bool(k) for k in contact]
+        if target_vel is not None:
+            self.vel = [[float(x), float(y)] for x, y in target_vel]
+        if obstacles is not None:
+            self.obstacles = [[float(x), float(y)] for x, y in obstacles]
         self.sensor = [0.0] * self.cfg.n_agents
         self.done = self.terminated = all(self.found)
         self.truncated = False
@@ -147,6 +239,7 @@ class ReferenceEnv:
         if self.done:
             return self.observe(), 0.0, self.terminated, self.truncated, comp
         yaw = c.yaw_actions
+        before = [(list(p), k) for p, k in zip(self.pos, self.contact, strict=True)]
         # 1-2: turn and move (Eq. 1-2), clip, r_p per clipped agent under the boundary rule
         # (SPEC §2.1 S6).
         for i in range(n):
@@ -179,6 +272,13 @@ class ReferenceEnv:
                 paid = out_x or out_y  # every clipped move
             if paid:
                 comp["boundary"] += c.boundary_penalty
+        # SPEC §7: a move that ends inside an obstacle is not made (the turn is), r_o = r_p;
+        # then the unfound targets move.
+        blocked = self._block(before)
+        self.contacts += blocked
+        comp["boundary"] += c.boundary_penalty * blocked
+        if c.target_motion != "static":
+            self._move_targets()
         # 3: collision penalty per agent of each close pair (Eq. 6).
         rx, ry = c.reference_direction
         rnorm = math.hypot(rx, ry)
@@ -210,6 +310,7 @@ class ReferenceEnv:
                 _clip(self.pos[i][0] + pushes[i][0], c.width),
                 _clip(self.pos[i][1] + pushes[i][1], c.height),
             ]
+        self._block(before)  # a push into an obstacle is undone; it is no move and costs nothing
         # 5: detection, draws target by target, agent by agent; then false alarms.
         step = self.t + 1
         in_range = [False] * n
@@ -251,6 +352,90 @@ class ReferenceEnv:
         reward = sum(comp[k] for k in COMPONENTS)
         return self.observe(), reward, self.terminated, self.truncated, comp
 
+    def _block(self, before) -> int:
+        """Agents inside an obstacle back to their position and contact flag of `before`."""
+        blocked = 0
+        for i, (x, y) in enumerate(self.pos):
+            if self._inside(x, y) >= 0:
+                self.pos[i] = list(before[i][0])
+                self.contact[i] = before[i][1]
+                blocked += 1
+        return blocked
+
+    def _move_targets(self) -> None:
+        """SPEC §7: every unfound target moves (random walk, drift or evasive)."""
+        c = self.cfg
+        v_max = c.target_max_speed
+        sigma = c.target_accel_ratio * v_max
+        for j, p in enumerate(self.targets):
+            if self.found[j]:
+                continue
+            (x, y), (vx, vy) = p, self.vel[j]
+            if c.target_motion == "drift":
+                x, y = _clip(x + vx, c.width), _clip(y + vy, c.height)  # stops at the edge
+            else:
+                gx, gy = normal_pair(self.rng)
+                vx, vy = vx + sigma * gx, vy + sigma * gy
+                if vx * vx + vy * vy > v_max * v_max:
+                    f = v_max / math.sqrt(vx * vx + vy * vy)
+                    vx, vy = vx * f, vy * f
+                away = self._flee(x, y) if c.target_motion == "evasive" else None
+                if c.target_motion == "evasive":
+                    step = (
+                        (c.evasion_speed * away[0], c.evasion_speed * away[1]) if away else (vx, vy)
+                    )
+                    x, y = _clip(x + step[0], c.width), _clip(y + step[1], c.height)
+                else:
+                    x, vx = _mirror(x + vx, vx, c.width)
+                    y, vy = _mirror(y + vy, vy, c.height)
+            if self.obstacles:
+                x, y, vx, vy = self._bounce(x, y, vx, vy)
+                x, y = _clip(x, c.width), _clip(y, c.height)
+            self.targets[j] = [x, y]
+            self.vel[j] = [vx, vy]
+
+    def _flee(self, x: float, y: float) -> tuple[float, float] | None:
+        """Unit vector away from the nearest agent within R_e, None if there is none."""
+        best, away = self.cfg.evasion_radius**2, None
+        for ax, ay in self.pos:
+            d2 = _d2(x, y, ax, ay)
+            if 0.0 < d2 < best:
+                best, away = d2, (x - ax, y - ay)
+        if away is None:
+            return None
+        d = math.sqrt(best)
+        return away[0] / d, away[1] / d
+
+    def _bounce(self, x, y, vx, vy):
+        """Mirrored out of the obstacle it entered, across the rim; normal velocity flipped."""
+        k = self._inside(x, y)
+        if k < 0:
+            return x, y, vx, vy
+        a, b = self.obstacles[k]
+        d = math.sqrt(_d2(x, y, a, b))
+        if d == 0.0:
+            return x, y, vx, vy
+        nx, ny = (x - a) / d, (y - b) / d
+        out = (2.0 * self.cfg.obstacle_radius - d) * OUTSIDE
+        vn = vx * nx + vy * ny
+        return a + out * nx, b + out * ny, vx - 2.0 * vn * nx, vy - 2.0 * vn * ny
+
+    def _sense(self, i: int) -> list[float]:
+        """SPEC §7's obstacle sensor of agent i: surface distance / R_v in [0, 1], bearing."""
+        c = self.cfg
+        x, y = self.pos[i]
+        best, bx, by = math.inf, 0.0, 0.0
+        for a, b in self.obstacles:
+            dx, dy = a - x, b - y
+            if dx * dx + dy * dy < best:
+                best, bx, by = dx * dx + dy * dy, dx, dy
+        d = math.sqrt(best)
+        near = min(max((d - c.obstacle_radius) * (1.0 / c.detection_radius), 0.0), 1.0)
+        if d == 0.0:
+            return [near, 1.0, 0.0]
+        hc, hs = self.hcos[i], self.hsin[i]
+        return [near, (bx * hc + by * hs) / d, (by * hc - bx * hs) / d]
+
     def record(self) -> EnvState:
         """This env's state as the kernels' record (B = 1), from its own lists; the caches the
         kernels derive (DERIVED_FIELDS: live lists, ring bits) are None."""
@@ -281,6 +466,9 @@ class ReferenceEnv:
             n_live=None,
             rings=None,
             rng=self.rng[None].copy(),
+            target_vel=np.array([self.vel], dtype=np.float64).reshape(1, -1, 2),
+            obstacles=np.array([self.obstacles], dtype=np.float64).reshape(1, -1, 2),
+            contacts=np.array([self.contacts], dtype=np.int64),
         )
 
     def observe(self) -> np.ndarray:
@@ -294,6 +482,8 @@ class ReferenceEnv:
                 if j != i:
                     row += [(xj - x) / c.width, (yj - y) / c.height]
             row += [self.sensor[i], self.odor[i] / norm, frac, self.t / c.max_steps]
+            if c.n_obstacles:
+                row += self._sense(i)
             rows.append(row)
         return np.array(rows)
 
@@ -305,4 +495,6 @@ class ReferenceEnv:
         for (x, y), f in zip(self.targets, self.found, strict=True):
             out += [x / c.width, y / c.height, 1.0 if f else 0.0]
         out.append(self.t / c.max_steps)
+        for x, y in self.obstacles:
+            out += [x / c.width, y / c.height, c.obstacle_radius / c.width]
         return np.array(out)

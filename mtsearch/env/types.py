@@ -33,6 +33,8 @@ class EnvTables(NamedTuple):
     t_max: int  # T_max
     n_actions: int
     rules: bool  # some env has a boundary rule other than "clip" (SPEC §2.1 S6)
+    motion: bool  # some env's targets move (SPEC §7)
+    obstacles: bool  # the envs have obstacles (SPEC §7; all envs of a batch have as many)
 
 
 class EnvState(NamedTuple):
@@ -53,6 +55,9 @@ class EnvState(NamedTuple):
     n_live: np.ndarray  # [B] int64
     rings: np.ndarray  # [B, N] int64 ring bit sets of the last scan
     rng: np.ndarray  # [B, 4] uint64 xoshiro256** state per env
+    target_vel: np.ndarray  # [B, M, 2] velocity of each moving target (SPEC §7)
+    obstacles: np.ndarray  # [B, K, 2] obstacle centres (SPEC §7), K = n_obstacles
+    contacts: np.ndarray  # [B] int64 obstacle contacts (blocked moves) of the episode
 
 
 # EnvState's fields that are an episode's state, and the caches the kernels derive from them
@@ -69,6 +74,9 @@ EPISODE_FIELDS = (
     "sensor",
     "odor",
     "rng",
+    "target_vel",
+    "obstacles",
+    "contacts",
 )
 DERIVED_FIELDS = ("live", "live_xy", "n_live", "rings")
 
@@ -79,6 +87,7 @@ class Scratch(NamedTuple):
     push: np.ndarray  # [B, N, 2] avoidance push of Eq. 3
     yawed: np.ndarray  # [3, N, B] each agent's (Δφ, cos Δφ, sin Δφ)
     moved: np.ndarray  # [N_MOVED, B] rows M_*
+    prev: np.ndarray  # [N_PLANES, N, B] planes A_X, A_Y, A_CONTACT before the step (SPEC §7)
 
 
 class StepOut(NamedTuple):

@@ -7,7 +7,7 @@ import pytest
 
 import mtsearch.cli as cli
 from mtsearch import EnvConfig
-from mtsearch.config import field_names
+from mtsearch.config import BEYOND_DEFAULTS, READING_DEFAULTS, field_names
 
 # (field named in the message, overrides that break exactly that rule)
 BAD = [
@@ -117,7 +117,7 @@ DEFAULT_JSON_SHA = "b11e35b046d1900b8f40a3d97290b4136d9d2e032d494a94c4e792e5bb89
 
 def test_boundary_left_out_of_to_dict_at_its_default():
     default = EnvConfig()
-    assert set(default.to_dict()) == set(field_names()) - {"boundary"}
+    assert set(default.to_dict()) == set(field_names()) - set(READING_DEFAULTS)
     assert hashlib.sha256(default.to_json().encode()).hexdigest() == DEFAULT_JSON_SHA
     # from_dict takes it absent or present.
     assert EnvConfig.from_dict(default.to_dict()) == default
@@ -125,7 +125,7 @@ def test_boundary_left_out_of_to_dict_at_its_default():
     for rule in ("once", "reflect"):
         c = EnvConfig(boundary=rule)
         assert c.to_dict()["boundary"] == rule
-        assert set(c.to_dict()) == set(field_names())
+        assert set(c.to_dict()) == set(field_names()) - set(BEYOND_DEFAULTS)
         assert EnvConfig.from_json(c.to_json()) == c
 
 
