@@ -75,6 +75,32 @@ BAD = [
     ("fixed_targets[0][1]", {"n_targets": 1, "fixed_targets": ((1.0, -1.0),)}),
     # 64 centralized agents 2·R_s apart need 126 units of a 100-wide area.
     ("start", {"start": "centralized", "n_agents": 64}),
+    # SPEC §7: target motion and obstacles.
+    ("target_motion", {"target_motion": "brownian"}),
+    ("target_motion", {"target_motion": None}),
+    ("target_max_speed", {"target_max_speed": -0.1}),
+    ("target_max_speed", {"target_motion": "random_walk", "target_max_speed": 1.5}),  # > V_R
+    ("target_max_speed", {"target_motion": "evasive", "speed": 0.05}),  # v_max 0.1 > V_R
+    ("target_accel_ratio", {"target_accel_ratio": -1.0}),
+    ("target_accel_ratio", {"target_accel_ratio": math.nan}),
+    ("current_speed", {"current_speed": -0.1}),
+    ("current_speed", {"target_motion": "drift", "current_speed": 0.9}),  # 1.25·0.9 > V_R
+    ("current_heading", {"current_heading": math.inf}),
+    ("drift_spread", {"drift_spread": 4.0}),
+    ("drift_scale_max", {"drift_scale_max": -1.0}),
+    ("drift_scale_min", {"drift_scale_min": 2.0}),  # above drift_scale_max
+    ("evasion_radius", {"evasion_radius": -1.0}),
+    ("evasion_speed", {"target_motion": "evasive", "evasion_speed": 1.0}),  # v_e < V_R
+    ("evasion_speed", {"target_motion": "evasive", "speed": 0.4}),  # v_e 0.5 >= V_R
+    ("evasion_speed", {"evasion_speed": -0.5}),
+    ("n_obstacles", {"n_obstacles": -1}),
+    ("n_obstacles", {"n_obstacles": 65}),
+    ("n_obstacles", {"n_obstacles": 2.0}),
+    ("n_obstacles", {"n_obstacles": 40}),  # 40 circles 22.5 apart do not fit in 100 x 100
+    ("n_obstacles", {"n_obstacles": 1, "obstacle_radius": 48.0}),  # within R_O + D_a of a start
+    ("obstacle_radius", {"obstacle_radius": 0.0}),
+    ("obstacle_radius", {"obstacle_radius": 50.5}),
+    ("obstacle_gap", {"obstacle_gap": -1.0}),
 ]
 
 
@@ -141,3 +167,31 @@ def test_cli_boundary_flag_lists_the_rules_and_rejects_a_bad_one(capsys):
     errors = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
     allowed = "allowed one of 'clip', 'once', 'reflect'"
     assert errors == [f"mtsearch train: error: argument --boundary: 'bounce' is invalid: {allowed}"]
+
+
+def test_an_impossible_obstacle_layout_names_every_field_of_the_rule():
+    with pytest.raises(ValueError) as err:
+        EnvConfig(n_obstacles=40)
+    msg = str(err.value)
+    assert msg.startswith("EnvConfig.n_obstacles = 40 is invalid: allowed ")
+    for name in ("obstacle_radius = 7.5", "obstacle_gap = 7.5", "avoidance_distance", "1000"):
+        assert name in msg
+
+
+def test_motion_speeds_are_checked_against_v_r_only_for_the_motion_in_use():
+    # V_R = 0.4 leaves evasive's v_e = 0.5 unused by the static task: no error.
+    assert EnvConfig(speed=0.4).evasion_speed == 0.5
+    assert EnvConfig(target_motion="evasive", speed=0.4, evasion_speed=0.39).speed == 0.4
+
+
+def test_beyond_fields_left_out_of_to_dict_at_their_defaults():
+    default = EnvConfig()
+    assert not set(BEYOND_DEFAULTS) & set(default.to_dict())
+    assert EnvConfig(**BEYOND_DEFAULTS) == default
+    assert EnvConfig(**BEYOND_DEFAULTS).to_json() == default.to_json()
+    assert {k: getattr(default, k) for k in BEYOND_DEFAULTS} == BEYOND_DEFAULTS
+    moving = EnvConfig(target_motion="drift", n_obstacles=4)
+    assert moving.to_dict()["target_motion"] == "drift"
+    assert moving.to_dict()["n_obstacles"] == 4
+    assert EnvConfig.from_json(moving.to_json()) == moving
+    assert hashlib.sha256(moving.to_json().encode()).hexdigest() != DEFAULT_JSON_SHA
