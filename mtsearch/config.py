@@ -236,6 +236,11 @@ class EnvConfig(ConfigMixin):
             )
 
     @property
+    def beyond(self) -> bool:
+        """Moving targets or obstacles: the task of SPEC §7 rather than the paper's."""
+        return self.target_motion != "static" or self.n_obstacles > 0
+
+    @property
     def yaw_actions(self) -> tuple[float, ...]:
         """Δφ in radians, one per discrete action."""
         return tuple(math.radians(a) for a in self.yaw_actions_deg)

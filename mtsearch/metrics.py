@@ -25,6 +25,9 @@ METRICS = (
     "avg_time_steps",
     "avg_time_ms",
 )
+# SPEC §7's metrics, of the episodes that record them (moving targets or obstacles only, so a
+# stored run of the paper's task keeps exactly its metrics): per-episode key -> metric.
+BEYOND_METRICS = {"obstacle_contacts": "avg_contacts", "last_find_step": "avg_last_find"}
 PROTOCOLS = {"paper": "checkpoints", "final": "final_episodes", "train": "curves"}
 # Bootstrap replicates are drawn in chunks of about this many episode draws (~50 MB of
 # int32 indices and float64 counts), so 10 000-episode training curves fit in memory.
@@ -63,6 +66,7 @@ def episode_values(
     success = (found == n_targets).astype(np.float64)
     discovery = arrays.get("discovery_step", np.full(e, np.nan))
     wall = arrays.get("wall_ms", np.full(e, np.nan))
+    beyond = {metric: arrays[key] for key, metric in BEYOND_METRICS.items() if key in arrays}
     return {
         "succ": 100.0 * success,
         "avg_tgt": found,  # Eq. 8
@@ -73,6 +77,7 @@ def episode_values(
         "avg_time_discovery": discovery,
         "avg_time_steps": arrays["length"],
         "avg_time_ms": wall,
+        **beyond,
     }
 
 
@@ -268,6 +273,16 @@ def _checked(episodes: Mapping[str, Any], n_targets: int, omega1: float) -> dict
         arrays["wall_ms"] = wall
     if episodes.get("discovery_step") is not None:
         arrays["discovery_step"] = _discovery(episodes["discovery_step"], found, n_targets)
+    for key in BEYOND_METRICS:
+        if episodes.get(key) is None:
+            continue
+        values = np.asarray(episodes[key], dtype=np.float64)
+        # NaN exactly where nothing was found, for the last find; never for the contacts.
+        unset = (found == 0) if key == "last_find_step" else np.zeros(e, dtype=bool)
+        if values.shape != (e,) or np.any(np.isnan(values) != unset) or np.any(values < 0):
+            nan = ", NaN where targets_found is 0" if key == "last_find_step" else ""
+            raise ValueError(f"summarize.episodes[{key!r}]: allowed {e} values >= 0{nan}")
+        arrays[key] = values
     if episodes.get("success") is not None:
         success = np.asarray(episodes["success"])
         if success.shape != (e,) or np.any(success.astype(bool) != (found == n_targets)):

@@ -22,6 +22,9 @@ TRAIN_STREAM = 0
 CHECKPOINT_STREAM = 1 << 20
 FINAL_STREAM = 2 << 20
 EPISODE_KEYS = ("targets_found", "reward", "length", "discovery_step", "wall_ms", "success")
+# SPEC §7's per-episode values, recorded only for its task, so that the paper's task records
+# exactly what its stored runs hold.
+BEYOND_KEYS = ("obstacle_contacts", "last_find_step")
 DEFAULT_BATCH = 250
 
 
@@ -43,6 +46,11 @@ def _seed_episodes(policy, seeds, streams) -> None:
         seeder(np.asarray(seeds, dtype=np.uint64), np.asarray(streams, dtype=np.uint64))
 
 
+def beyond_keys(env_configs: Sequence[EnvConfig] | None) -> tuple[str, ...]:
+    """BEYOND_KEYS when one of the configs has moving targets or obstacles, else none."""
+    return BEYOND_KEYS if env_configs and any(c.beyond for c in env_configs) else ()
+
+
 def checkpoint_episodes(episodes: int, checkpoints: int) -> np.ndarray:
     """Training-episode index of each checkpoint: 0 and every episodes/(checkpoints-1) after."""
     check_int("protocol", "checkpoints", checkpoints, 2)
@@ -58,7 +66,7 @@ def episode_summary(env, reward: np.ndarray, wall_s: float) -> dict[str, np.ndar
     with np.errstate(invalid="ignore"):
         discovery = np.where(found, found_step, 0.0).sum(axis=1) / n_found
     b = found.shape[0]
-    return {
+    out = {
         "targets_found": n_found.astype(np.int64),
         "reward": np.asarray(reward, dtype=np.float64).copy(),
         "length": np.asarray(env.t, dtype=np.int64).copy(),
@@ -66,6 +74,11 @@ def episode_summary(env, reward: np.ndarray, wall_s: float) -> dict[str, np.ndar
         "wall_ms": np.full(b, 1000.0 * wall_s / b),
         "success": n_found == found.shape[1],
     }
+    if beyond_keys(env.configs):
+        out["obstacle_contacts"] = np.asarray(env.contacts, dtype=np.float64).copy()
+        last = np.where(found, found_step, -1.0).max(axis=1)
+        out["last_find_step"] = np.where(n_found > 0, last, np.nan)
+    return out
 
 
 def _play(policy: GreedyPolicy, env, runs: np.ndarray, seeds, streams) -> dict[str, np.ndarray]:
@@ -106,7 +119,7 @@ def run_episodes(
     check_int("run_episodes", "n_episodes", n_episodes, 1)
     check_int("run_episodes", "batch", batch, 1)
     k = len(configs)
-    out = {key: np.empty((k, n_episodes)) for key in EPISODE_KEYS}
+    out = {key: np.empty((k, n_episodes)) for key in EPISODE_KEYS + beyond_keys(configs)}
     if n_episodes == 1:
         env = BatchedSearchEnv(configs, seed=seeds, stream=stream)
         res = _play(policy, env, np.arange(k), seeds, np.full(k, stream))

@@ -26,6 +26,7 @@ CONFIGS: dict[str, str] = {
     "random": "mtsearch.algos.heuristics_config:HeuristicConfig",
     "sweep": "mtsearch.algos.heuristics_config:HeuristicConfig",
     "sweep-cover": "mtsearch.algos.heuristics_config:HeuristicConfig",
+    "sweep-cycle": "mtsearch.algos.heuristics_config:HeuristicConfig",
 }
 
 

@@ -2,6 +2,8 @@
 boustrophedon (lawnmower) sweep split between the agents, in two plans: "sweep" (lanes 2·R_v
 apart, SPEC §4 as first written; kept so its stored runs stay explainable) and "sweep-cover"
 (SPEC §4 revision 2: lanes close enough that every point passes within R_v of an agent).
+"sweep-cycle" (SPEC §7) flies sweep-cover's lanes in a cycle until T_max, for targets that
+move; with obstacles, every sweep detours around them (`detour`).
 
 Neither learns: `train` only scores the evaluation protocols. Their "training curve" is the
 paper protocol's episodes, since a fixed policy's training episodes would be draws from the
@@ -16,10 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from mtsearch.algos import detour
 from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer, Progress
 from mtsearch.algos.registry import population_specs
 from mtsearch.config import EnvConfig
-from mtsearch.protocol import EPISODE_KEYS
+from mtsearch.protocol import EPISODE_KEYS, beyond_keys
 
 
 class RandomPolicy:
@@ -122,23 +125,28 @@ def _boustrophedon(cfg: EnvConfig, lanes: np.ndarray, end: float) -> list[np.nda
 
 class SweepPolicy:
     """Follows each agent's lane waypoints, turning by the yaw action closest to the bearing;
-    at the end of its plan an agent sweeps it back in reverse. Reads pose from the observation
-    (own x/m, y/n, cos φ, sin φ: SPEC §1), so it needs no access to the env."""
+    at the end of its plan an agent sweeps it back in reverse, or with `cyclic` starts it
+    again from its first waypoint. Reads pose from the observation (own x/m, y/n, cos φ, sin φ:
+    SPEC §1) and, with obstacles, the obstacle sensor (SPEC §7), so it needs no access to the
+    env."""
 
     def __init__(
         self,
         env_configs: Sequence[EnvConfig],
         plan: Callable[[EnvConfig], list[np.ndarray]] = sweep_plan,
+        cyclic: bool = False,
     ) -> None:
         self.configs = list(env_configs)
         self.plans = [plan(c) for c in self.configs]
         self.tol = [waypoint_tolerance(c) for c in self.configs]
+        self.cyclic = cyclic
 
     def reset(self, runs: np.ndarray) -> None:
         self._runs = np.asarray(runs)
         n = self.configs[0].n_agents
         self._idx = np.zeros((len(runs), n), dtype=np.int64)
         self._dir = np.ones((len(runs), n), dtype=np.int64)
+        self._side = np.zeros((len(runs), n), dtype=np.int64)  # detour side, 0 = none
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         b, n, _ = obs.shape
@@ -151,18 +159,48 @@ class SweepPolicy:
                 x, y = obs[e, i, 0] * cfg.width, obs[e, i, 1] * cfg.height
                 heading = math.atan2(obs[e, i, 3], obs[e, i, 2])
                 plan = plans[i]
-                wx, wy = plan[self._idx[e, i]]
-                if math.hypot(wx - x, wy - y) < self.tol[r] and len(plan) > 1:
+                centre = None
+                if cfg.n_obstacles:
+                    centre = detour.seen_centre(cfg, x, y, heading, obs[e, i, -3:])
+                w = self._waypoint(plan[self._idx[e, i]], centre, r)
+                # A waypoint an obstacle hides against a wall counts as reached.
+                if (w is None or math.hypot(w[0] - x, w[1] - y) < self.tol[r]) and len(plan) > 1:
                     nxt = self._idx[e, i] + self._dir[e, i]
-                    if not 0 <= nxt < len(plan):
+                    if self.cyclic and nxt == len(plan):
+                        nxt = 0
+                    elif not 0 <= nxt < len(plan):
                         self._dir[e, i] *= -1
                         nxt = self._idx[e, i] + self._dir[e, i]
                     self._idx[e, i] = nxt
-                    wx, wy = plan[nxt]
+                    w = self._waypoint(plan[nxt], centre, r)
+                wx, wy = plan[self._idx[e, i]] if w is None else w
                 bearing = math.atan2(wy - y, wx - x)
-                miss = np.angle(np.exp(1j * (bearing - heading - yaw)))
-                out[e, i] = int(np.argmin(np.abs(miss)))
+                miss = np.abs(np.angle(np.exp(1j * (bearing - heading - yaw))))
+                if centre is not None:
+                    bearing = self._around(cfg, e, i, (x, y), (wx, wy), centre, bearing)
+                    miss = np.abs(np.angle(np.exp(1j * (bearing - heading - yaw))))
+                    # SPEC §7: never into the obstacle, while some action keeps clear of it.
+                    safe = detour.safe_actions(cfg, x, y, heading, centre)
+                    miss = np.where(safe, miss, np.inf) if any(safe) else miss
+                out[e, i] = int(np.argmin(miss))
         return out
+
+    def _waypoint(self, w, centre, r: int) -> tuple[float, float] | None:
+        """The waypoint, moved out of the detour circle of a seen obstacle (SPEC §7); None
+        where that puts it outside the area."""
+        if centre is None:
+            return w[0], w[1]
+        return detour.clear_waypoint(self.configs[r], centre, w, self.tol[r])
+
+    def _around(self, cfg, e: int, i: int, p, w, centre, bearing: float) -> float:
+        """The bearing to the waypoint, or around the obstacle while it is in the way, on the
+        side chosen when the detour began (SPEC §7)."""
+        if not detour.blocks(cfg, p, w, centre):
+            self._side[e, i] = 0
+            return bearing
+        if self._side[e, i] == 0:
+            self._side[e, i] = detour.side(p, w, centre)
+        return detour.detour_bearing(cfg, p, centre, int(self._side[e, i]))
 
 
 class HeuristicTrainer(PopulationTrainer):
@@ -182,7 +220,7 @@ class HeuristicTrainer(PopulationTrainer):
             ckpt_at=np.arange(cfg.checkpoints, dtype=np.int64),
         )
         self.make_policy, self.report = algo.make_policy, progress
-        self.ckpt = {key: [] for key in EPISODE_KEYS}
+        self.ckpt = {key: [] for key in EPISODE_KEYS + beyond_keys(self.env_configs)}
         # One policy plays every checkpoint: its draws run on from one protocol episode to the
         # next, as a fixed policy's would.
         self.population_policy = self.make_policy(self.env_configs, self.seeds)
@@ -211,7 +249,8 @@ class HeuristicTrainer(PopulationTrainer):
 
 
 class Heuristic(PopulationAlgorithm):
-    """Registry object of "random" / "sweep" / "sweep-cover": a fixed policy's protocols."""
+    """Registry object of "random" / "sweep" / "sweep-cover" / "sweep-cycle": a fixed policy's
+    protocols."""
 
     trainer_cls = HeuristicTrainer
 
@@ -231,3 +270,6 @@ class Heuristic(PopulationAlgorithm):
 RANDOM = Heuristic("random", lambda configs, seeds: RandomPolicy(configs, seeds))
 SWEEP = Heuristic("sweep", lambda configs, seeds: SweepPolicy(configs))
 SWEEP_COVER = Heuristic("sweep-cover", lambda configs, seeds: SweepPolicy(configs, cover_plan))
+SWEEP_CYCLE = Heuristic(
+    "sweep-cycle", lambda configs, seeds: SweepPolicy(configs, cover_plan, cyclic=True)
+)

@@ -38,6 +38,7 @@ from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer, sp
 from mtsearch.games import make_env
 from mtsearch.protocol import (
     TRAIN_STREAM,
+    beyond_keys,
     episode_summary,
 )
 
@@ -345,6 +346,7 @@ class MappoTrainer(PopulationTrainer):
         self.value_norm = ValueNorm(self.k, self.device)
         # Published games have no discovery step.
         self.curve_keys = tuple(k for k in CURVE_KEYS if self.search or k != "discovery_step")
+        self.curve_keys += beyond_keys(self.env_configs)  # SPEC §7's task records them too
         self.curves = {
             key: np.zeros((self.k, cfg.episodes)) for key in self.curve_keys + DIAGNOSTIC_KEYS
         }

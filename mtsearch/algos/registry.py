@@ -21,6 +21,7 @@ ALGORITHMS: dict[str, str] = {
     "random": "mtsearch.algos.heuristics:RANDOM",
     "sweep": "mtsearch.algos.heuristics:SWEEP",
     "sweep-cover": "mtsearch.algos.heuristics:SWEEP_COVER",
+    "sweep-cycle": "mtsearch.algos.heuristics:SWEEP_CYCLE",
 }
 
 

@@ -44,6 +44,7 @@ from mtsearch.algos.selection import GREEDY, SAMPLE, SELECTIONS, Selector, selec
 from mtsearch.config import EnvConfig
 from mtsearch.protocol import (
     TRAIN_STREAM,
+    beyond_keys,
     episode_summary,
 )
 
@@ -317,10 +318,12 @@ class ReinforceTrainer(PopulationTrainer):
             self.n_act,
         )
         self.gamma = np.array([e.gamma for e in self.env_configs])
+        # SPEC §7's task records its per-episode values too.
+        curve_keys = CURVE_KEYS + beyond_keys(self.env_configs)
         self.curves = {
-            key: np.zeros((self.k, self.episodes)) for key in CURVE_KEYS + DIAGNOSTIC_KEYS
+            key: np.zeros((self.k, self.episodes)) for key in curve_keys + DIAGNOSTIC_KEYS
         }
-        self.ckpt = {key: [] for key in CURVE_KEYS + ("success",)}
+        self.ckpt = {key: [] for key in curve_keys + ("success",)}
         self.eval_sample = np.array([c.eval_action == "sample" for c in self.configs])
         self.behaviour = np.array([c.log_prob == "behaviour" for c in self.configs])
         self.return_readings = [c.returns for c in self.configs]

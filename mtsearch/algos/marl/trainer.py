@@ -21,7 +21,7 @@ from mtsearch.algos.marl.controller import env_gamma, epsilon_at
 from mtsearch.algos.marl.learner import QLearner
 from mtsearch.algos.partial import CHECKPOINT_EVERY, buffer_dir
 from mtsearch.algos.population import PopulationAlgorithm, PopulationTrainer, spec_runs
-from mtsearch.protocol import EPISODE_KEYS, TRAIN_STREAM
+from mtsearch.protocol import EPISODE_KEYS, TRAIN_STREAM, beyond_keys
 from mtsearch.runs import typed_episodes
 from mtsearch.validation import fail
 
@@ -168,7 +168,8 @@ class QTrainer(PopulationTrainer):
         }
         # Published games have no discovery step; every env reports the other episode keys.
         keys = [k for k in EPISODE_KEYS if self.search or k != "discovery_step"]
-        self.ckpt = {key: [] for key in keys}
+        # SPEC §7's values in the protocols only: the controller's training records lack them.
+        self.ckpt = {key: [] for key in (*keys, *beyond_keys(self.env_configs))}
         zeros = np.zeros((self.k, cfg.episodes))
         self.curves = typed_episodes({key: zeros for key in keys if key != "success"})
         # PyMARL's learner statistics, of the train step after each collected episode.
