@@ -153,7 +153,8 @@ def record_trajectory(
     """Replay one greedy episode (env stream key (seed, stream)) and keep every step.
 
     positions [T+1, N, 2] and heading [T+1, N] include the start; actions [T, N], reward [T];
-    targets [M, 2]; found_step [M] (-1 = never found).
+    targets [M, 2]; found_step [M] (-1 = never found). SPEC §7's task adds target_positions
+    [T+1, M, 2] (targets that move), obstacles [K, 2] and obstacle_radius.
     """
     from mtsearch.env import BatchedSearchEnv
 
@@ -163,6 +164,7 @@ def record_trajectory(
     _seed_episodes(policy, [seed], [stream])
     positions = [np.array(env.agent_pos[0])]
     heading = [np.array(env.heading[0])]
+    tracks = [np.array(env.target_pos[0])]
     actions, rewards = [], []
     while not env.done[0]:
         a = np.asarray(policy.act(obs, ~np.asarray(env.done)))
@@ -171,7 +173,15 @@ def record_trajectory(
         rewards.append(float(reward[0]))
         positions.append(np.array(env.agent_pos[0]))
         heading.append(np.array(env.heading[0]))
+        tracks.append(np.array(env.target_pos[0]))
     n = env_config.n_agents
+    beyond = {}
+    if env_config.beyond:
+        beyond = {
+            "target_positions": np.stack(tracks),
+            "obstacles": np.array(env.obstacles[0]),
+            "obstacle_radius": np.array(env_config.obstacle_radius),
+        }
     return {
         "positions": np.stack(positions),
         "heading": np.stack(heading),
@@ -179,6 +189,7 @@ def record_trajectory(
         "reward": np.array(rewards),
         "targets": np.array(env.target_pos[0]),
         "found_step": np.array(env.found_step[0], dtype=np.int64),
+        **beyond,
     }
 
 

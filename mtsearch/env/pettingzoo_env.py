@@ -88,6 +88,7 @@ class SearchParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._env = BatchedSearchEnv(self.config, 1, seed=seed)
         self._trail: list[np.ndarray] = []
+        self._target_trail: list[np.ndarray] = []
         self._window = Window(RENDER_FPS) if render_mode == "human" else None
         dim = self._env.observation_dim
         self._obs_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=self.dtype)
@@ -111,6 +112,7 @@ class SearchParallelEnv(ParallelEnv):
         obs = self._env.reset()[0]
         self.agents = list(self.possible_agents)
         self._trail = [self._env.agent_pos[0].copy()]
+        self._target_trail = [self._env.target_pos[0].copy()]
         return self._split(obs), self._infos(dict.fromkeys(COMPONENTS, 0.0))
 
     def step(self, actions: dict[str, Any]):
@@ -118,6 +120,7 @@ class SearchParallelEnv(ParallelEnv):
             raise RuntimeError("parallel_env.step called on a finished episode; call reset()")
         obs, reward, term, trunc, info = self._env.step(self._actions(actions))
         self._trail.append(self._env.agent_pos[0].copy())
+        self._target_trail.append(self._env.target_pos[0].copy())
         r = float(reward[0])
         agents = self.agents
         observations = self._split(obs[0])
@@ -166,12 +169,15 @@ class SearchParallelEnv(ParallelEnv):
         e = self._env
         team = {f"reward_{k}": v for k, v in components.items()}
         found = int(e.found[0].sum())
+        # SPEC §7: the episode's obstacle contacts, only where there are obstacles.
+        contacts = {"obstacle_contacts": int(e.contacts[0])} if e.n_obstacles else {}
         return {
             a: {
                 **team,
                 "sensor": float(e.sensor[0, i]),
                 "odor": float(e.odor[0, i]),
                 "targets_found": found,
+                **contacts,
             }
             for i, a in enumerate(self.possible_agents)
         }
@@ -196,10 +202,15 @@ class SearchParallelEnv(ParallelEnv):
             np.stack(self._trail) if self._trail else None,
             f"t = {int(e.t[0])}",
         )
+        beyond = {}
+        if self.config.n_obstacles:
+            beyond["obstacles"] = e.obstacles[0]
+        if self.config.target_motion != "static" and self._target_trail:
+            beyond["target_trails"] = np.stack(self._target_trail)
         if self._window is not None:
-            self._window.show(*frame)
+            self._window.show(*frame, **beyond)
             return None
-        return render_frame(*frame)
+        return render_frame(*frame, **beyond)
 
     def close(self) -> None:
         self.agents = []

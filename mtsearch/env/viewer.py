@@ -18,16 +18,45 @@ from mtsearch.env.generator import base_layout, start_layout
 
 AGENT_COLOURS = ("green", "red", "purple", "blue", "brown", "cyan", "magenta", "olive")
 FOUND_COLOUR = "orange"
+OBSTACLE_COLOUR = "0.6"
 
 
 def agent_colour(i: int) -> str:
     return AGENT_COLOURS[i % len(AGENT_COLOURS)]
 
 
-def draw_area(ax, config: EnvConfig, agent_pos, target_pos, found=None, trails=None, title=None):
-    """Agents as coloured dots, targets as black triangles (found ones orange), area m × n."""
+def draw_obstacles(ax, centres, radius: float) -> None:
+    """SPEC §7's obstacles as grey discs."""
+    for x, y in np.asarray(centres).reshape(-1, 2):
+        ax.add_patch(Circle((x, y), radius, color=OBSTACLE_COLOUR, zorder=0))
+
+
+def draw_target_tracks(ax, tracks) -> None:
+    """Moving targets' paths [T, M, 2] (SPEC §7) as thin dotted lines."""
+    tracks = np.asarray(tracks)
+    for j in range(tracks.shape[1]):
+        ax.plot(tracks[:, j, 0], tracks[:, j, 1], c="black", lw=0.6, ls=":", zorder=1)
+
+
+def draw_area(
+    ax,
+    config: EnvConfig,
+    agent_pos,
+    target_pos,
+    found=None,
+    trails=None,
+    title=None,
+    obstacles=None,
+    target_trails=None,
+):
+    """Agents as coloured dots, targets as black triangles (found ones orange), area m × n;
+    obstacles as grey discs and the targets' tracks dotted when given (SPEC §7)."""
     target_pos = np.asarray(target_pos)
     found = np.zeros(len(target_pos), bool) if found is None else np.asarray(found, bool)
+    if obstacles is not None:
+        draw_obstacles(ax, obstacles, config.obstacle_radius)
+    if target_trails is not None:
+        draw_target_tracks(ax, target_trails)
     ax.scatter(*target_pos[~found].T, marker="^", c="black", s=40, label="target", zorder=2)
     if found.any():
         ax.scatter(*target_pos[found].T, marker="^", c=FOUND_COLOUR, s=40, label="found", zorder=2)
@@ -46,12 +75,15 @@ def draw_area(ax, config: EnvConfig, agent_pos, target_pos, found=None, trails=N
         ax.set_title(title)
 
 
-def render_frame(config: EnvConfig, agent_pos, target_pos, found=None, trails=None, title=None):
-    """One frame of an episode as an RGB uint8 array [H, W, 3] (Agg, no pyplot state)."""
+def render_frame(
+    config: EnvConfig, agent_pos, target_pos, found=None, trails=None, title=None, **beyond
+):
+    """One frame of an episode as an RGB uint8 array [H, W, 3] (Agg, no pyplot state);
+    `beyond`: draw_area's obstacles and target_trails."""
     fig = Figure(figsize=(4, 4), dpi=100)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    draw_area(ax, config, agent_pos, target_pos, found, trails, title)
+    draw_area(ax, config, agent_pos, target_pos, found, trails, title, **beyond)
     fig.tight_layout()
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
@@ -74,7 +106,16 @@ class Window:
         self._fig: Figure | None = None
         self._warned = False
 
-    def show(self, config: EnvConfig, agent_pos, target_pos, found=None, trails=None, title=None):
+    def show(
+        self,
+        config: EnvConfig,
+        agent_pos,
+        target_pos,
+        found=None,
+        trails=None,
+        title=None,
+        **beyond,
+    ):
         if not can_show():
             if not self._warned:
                 self._warned = True
@@ -91,7 +132,7 @@ class Window:
             self._fig.show()
         fig = self._fig
         fig.clear()
-        draw_area(fig.add_subplot(), config, agent_pos, target_pos, found, trails, title)
+        draw_area(fig.add_subplot(), config, agent_pos, target_pos, found, trails, title, **beyond)
         fig.canvas.draw_idle()
         # Runs the GUI's event loop for one frame's time, so the window repaints.
         fig.canvas.start_event_loop(1.0 / self.fps)
@@ -164,29 +205,45 @@ def plot_start_layouts(config: EnvConfig, seed: int = 0) -> Figure:
 
 
 def random_episode(config: EnvConfig, seed: int = 0) -> dict[str, np.ndarray]:
-    """One episode of uniformly random actions: positions [T+1, N, 2], targets, found, reward."""
+    """One episode of uniformly random actions: positions [T+1, N, 2], targets, found, reward;
+    with SPEC §7's task also target_positions [T+1, M, 2] and obstacles [K, 2]."""
     env = BatchedSearchEnv(config, 1, seed=seed)
     env.reset()
     rng = np.random.default_rng(seed)
     positions = [env.agent_pos[0].copy()]
+    tracks = [env.target_pos[0].copy()]
     total = 0.0
     while not env.done[0]:
         _, reward, *_ = env.step(rng.integers(0, config.n_actions, (1, config.n_agents)))
         positions.append(env.agent_pos[0].copy())
+        tracks.append(env.target_pos[0].copy())
         total += float(reward[0])
-    return {
+    episode = {
         "positions": np.stack(positions),
         "target_pos": env.target_pos[0].copy(),
         "found": env.found[0].copy(),
         "found_step": env.found_step[0].copy(),
         "reward": np.float64(total),
     }
+    if config.beyond:
+        episode["target_positions"] = np.stack(tracks)
+        episode["obstacles"] = env.obstacles[0].copy()
+    return episode
 
 
 def plot_trajectory(ax, config: EnvConfig, episode: dict[str, np.ndarray], title=None):
     """An episode's paths, start points hollow, final positions filled (Figs. 13-14 style)."""
     pos = episode["positions"]
-    draw_area(ax, config, pos[-1], episode["target_pos"], episode["found"], trails=pos)
+    draw_area(
+        ax,
+        config,
+        pos[-1],
+        episode["target_pos"],
+        episode["found"],
+        trails=pos,
+        obstacles=episode.get("obstacles"),
+        target_trails=episode.get("target_positions"),
+    )
     for i, (x, y) in enumerate(pos[0]):
         ax.scatter([x], [y], facecolors="none", edgecolors=agent_colour(i), s=60, zorder=3)
     n_found = int(np.sum(episode["found"]))

@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
+from mtsearch.env.viewer import draw_obstacles, draw_target_tracks  # noqa: E402
 from mtsearch.experiments import conciseness  # noqa: E402
 from mtsearch.experiments.curves import moving_average  # noqa: E402
 from mtsearch.experiments.grids import HEURISTICS  # noqa: E402
@@ -182,6 +183,12 @@ def _draw_state(ax, traj: dict, step: int, width: float, height: float) -> None:
     pos = np.asarray(traj["positions"])
     step = min(step, len(pos) - 1)
     targets = np.asarray(traj["targets"])
+    if "obstacles" in traj:  # SPEC §7
+        draw_obstacles(ax, traj["obstacles"], float(traj["obstacle_radius"]))
+    if "target_positions" in traj:  # moving targets: where they were then, and their tracks
+        tracks = np.asarray(traj["target_positions"])[: step + 1]
+        draw_target_tracks(ax, tracks)
+        targets = tracks[-1]
     found_step = np.asarray(traj["found_step"])
     found = (found_step >= 0) & (found_step <= step)
     ax.scatter(*targets[~found].T, marker="^", c=UNFOUND_COLOR, s=28)
