@@ -33,6 +33,16 @@ from mtsearch.env.reference import ReferenceEnv
 BATCH_SIZES = (1, 64, 1024)
 GOAL_AGENT_STEPS = 8e6  # one thread, B = 1024, 3 agents x 15 targets
 GOAL_RATIO = 300.0
+# SPEC §7's task at the largest batch, timed in the same rounds as the paper's: each case's
+# EnvConfig fields; its step may take at most GOAL_BEYOND_SLOWDOWN times the paper task's.
+BEYOND_CASES = {
+    "random_walk": {"target_motion": "random_walk"},
+    "drift": {"target_motion": "drift"},
+    "evasive": {"target_motion": "evasive"},
+    "obstacles_4": {"n_obstacles": 4},
+    "obstacles_8": {"n_obstacles": 8},
+}
+GOAL_BEYOND_SLOWDOWN = 1.5
 
 _COMPILE_SNIPPET = """
 import time
@@ -286,12 +296,14 @@ def run(seconds: float = 1.5, rounds: int = 5, baseline: str | None = None) -> d
     top_b = BATCH_SIZES[-1]
     part = seconds / rounds
     keys = (*BATCH_SIZES, "all")
-    per_round: dict = {k: [] for k in (*keys, "ref")}
+    per_round: dict = {k: [] for k in (*keys, "ref", *BEYOND_CASES)}
     for _ in range(rounds):
         for b in BATCH_SIZES:
             per_round[b].append(kernel_rate(config, b, part))
         per_round["all"].append(kernel_rate(config, top_b, part, threads=cores))
         per_round["ref"].append(reference_rate(config, part))
+        for name, fields in BEYOND_CASES.items():
+            per_round[name].append(kernel_rate(config.replace(**fields), top_b, part))
     ref_rounds = np.array(per_round["ref"])
     median = {k: float(np.median(v)) for k, v in per_round.items()}
     ratio = {k: float(np.median(np.array(per_round[k]) / ref_rounds)) for k in keys}
@@ -305,6 +317,14 @@ def run(seconds: float = 1.5, rounds: int = 5, baseline: str | None = None) -> d
     for b in BATCH_SIZES:
         rows.append([f"ratio kernel/reference, B={b}", ratio[b], "x"])
     rows.append([f"ratio kernel/reference, B={top_b}, {cores} threads", ratio["all"], "x"])
+    # Step time relative to the paper's task: its rate over the case's, median over rounds.
+    slowdown = {
+        name: float(np.median(np.array(per_round[top_b]) / per_round[name]))
+        for name in BEYOND_CASES
+    }
+    for name in BEYOND_CASES:
+        rows.append([f"step() agent-steps/s, B={top_b}, {name}", median[name], "1/s"])
+        rows.append([f"step time {name} / paper task, B={top_b}", slowdown[name], "x"])
     rows.append(["JIT compile, cold cache", cold, "s"])
     rows.append(["JIT compile, warm cache", warm, "s"])
     top = rates[BATCH_SIZES[-1]]
@@ -329,6 +349,14 @@ def run(seconds: float = 1.5, rounds: int = 5, baseline: str | None = None) -> d
             "met_rate": bool(top >= GOAL_AGENT_STEPS),
             "met_ratio": bool(ratio[top_b] >= GOAL_RATIO),
             "met_ratio_all_cores": bool(ratio["all"] >= GOAL_RATIO),
+        },
+        "beyond": {
+            "batch": top_b,
+            "cases": BEYOND_CASES,
+            "agent_steps_per_s": {name: median[name] for name in BEYOND_CASES},
+            "step_time_ratio": slowdown,
+            "goal_step_time_ratio": GOAL_BEYOND_SLOWDOWN,
+            "met": bool(max(slowdown.values()) <= GOAL_BEYOND_SLOWDOWN),
         },
         "baseline": side,
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},

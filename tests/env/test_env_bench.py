@@ -33,4 +33,20 @@ def test_run_reports_median_ratios_of_alternating_rounds(monkeypatch):
     ratio = res["ratio"]["1024"]
     assert res["rounds"]["count"] == 2 and ratio == pytest.approx((lo + hi) / 2)  # median of 2
     assert res["all_cores"]["ratio"] > 0 and res["goal"]["met_ratio"] == (ratio >= 300)
-    assert len(res["rows"]) == 11
+    assert len(res["rows"]) == 11 + 2 * len(bench_env.BEYOND_CASES)
+    assert set(res["beyond"]["step_time_ratio"]) == set(bench_env.BEYOND_CASES)
+
+
+def test_beyond_step_time_ratio_is_the_paper_tasks_rate_over_the_cases(monkeypatch):
+    """SPEC §7's cases beside the paper's task: a case at half the rate takes 2x the time."""
+
+    def rate(config, n_batch, seconds, threads=1):
+        return 100.0 if not config.beyond else (50.0 if config.n_obstacles else 80.0)
+
+    monkeypatch.setattr(bench_env, "compile_seconds", lambda: (1.0, 0.5))
+    monkeypatch.setattr(bench_env, "kernel_rate", rate)
+    monkeypatch.setattr(bench_env, "reference_rate", lambda config, seconds: 1.0)
+    beyond = bench_env.run(seconds=0.1, rounds=3)["beyond"]
+    assert beyond["step_time_ratio"]["obstacles_8"] == 2.0
+    assert beyond["step_time_ratio"]["drift"] == 1.25
+    assert beyond["met"] is False and beyond["goal_step_time_ratio"] == 1.5
