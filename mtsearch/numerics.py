@@ -8,13 +8,16 @@ target found and metric of a short run) survive those differences; weights and f
 diagnostics move in their last bits. `cpu_family()` names the kernels in force, so exact pins
 can say where they were computed; `EMULATED_CPUS` are environment settings that make this
 process compute as another CPU would, which is how the suite proves on one machine what holds
-on others.
+on others. `matmul_precision("auto")` picks bfloat16 only where the CPU multiplies it natively.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
+
+from mtsearch.validation import check_choice
 
 # Settings read once, when torch, MKL and numba start: they must be in the environment of a
 # fresh process. "x86-64" is a CPU of the baseline instruction set (SSE2, no FMA), unlike
@@ -79,3 +82,30 @@ def emulated_env(name: str, cache_dir: str | os.PathLike[str]) -> dict[str, str]
     env.update(EMULATED_CPUS[name])
     env["NUMBA_CACHE_DIR"] = str(cache_dir)
     return env
+
+
+# CPU flags of native bfloat16 dot products, which oneDNN's bf16 matmuls use. Without them
+# torch falls back to a scalar loop (about 1 GFLOP/s on an AVX2 EPYC, 40x below its fp32 GEMM).
+NATIVE_BF16_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
+# ONEDNN_MAX_CPU_ISA values that keep oneDNN off those instructions (an emulated CPU).
+BF16_LESS_ISAS = frozenset(
+    {"SSE41", "AVX", "AVX2", "AVX2_VNNI", "AVX2_VNNI_2", "AVX512_CORE", "AVX512_CORE_VNNI"}
+)
+PRECISIONS = ("auto", "float32", "bfloat16")
+
+
+@functools.cache
+def native_bf16() -> bool:
+    """Whether this process's oneDNN multiplies bfloat16 in hardware (cached: the CPU and the
+    oneDNN setting, read when torch starts, do not change in a process)."""
+    isa = os.environ.get("ONEDNN_MAX_CPU_ISA", "").upper()
+    return isa not in BF16_LESS_ISAS and bool(NATIVE_BF16_FLAGS & cpu_flags()[1])
+
+
+def matmul_precision(requested: str) -> str:
+    """`requested`, with "auto" resolved to "bfloat16" on a CPU with native bf16, else
+    "float32"; a config stores the resolved value, so its run key names what it computed."""
+    check_choice("numerics", "matmul_precision", requested, PRECISIONS)
+    if requested != "auto":
+        return requested
+    return "bfloat16" if native_bf16() else "float32"

@@ -43,7 +43,14 @@ CASES = {
     "maven": {**Q_BUDGET, "envs_per_run": 2},
     "iql": {**Q_BUDGET, "game": "two-step"},
     "reinforce-ap": {"episodes": 12, "checkpoints": 3, "final_episodes": 2, "lr": 3e-3},
-    "mappo": {"episodes": 16, "rollout_threads": 4, "checkpoints": 3, "final_episodes": 2},
+    # The precision pinned, not "auto": the pins' keys and bits are those computed in bf16.
+    "mappo": {
+        "episodes": 16,
+        "rollout_threads": 4,
+        "checkpoints": 3,
+        "final_episodes": 2,
+        "matmul_precision": "bfloat16",
+    },
     "random": {"checkpoints": 3, "final_episodes": 2},
     "sweep-cover": {"checkpoints": 2, "final_episodes": 2},
 }

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 from mtsearch.config_mixin import ConfigMixin
 from mtsearch.games import GAMES
+from mtsearch.numerics import PRECISIONS, matmul_precision
 from mtsearch.validation import check_choice, check_int, check_real, fail
 
 
@@ -34,8 +35,11 @@ class MappoConfig(ConfigMixin):
     hidden: int = 64  # --hidden_size
     gain: float = 0.01  # --gain (orthogonal init gain of the action head)
     # Not MAPPO's (float32 there): bfloat16 matmuls with float32 accumulation (torch.autocast;
-    # norms, softmax and losses stay float32) halve the update's time on this CPU.
-    matmul_precision: str = "bfloat16"
+    # norms, softmax and losses stay float32) halve the update's time on a CPU with native bf16
+    # and are ~3x slower than float32 without it. "auto" is resolved when the config is built
+    # (mtsearch.numerics.matmul_precision), so a run's key records the precision it ran in:
+    # on a bf16 CPU exactly the key of the runs stored before "auto" existed.
+    matmul_precision: str = "auto"
     checkpoints: int = 51  # paper protocol: before training and after every episodes/50
     final_episodes: int = 500  # final protocol: greedy episodes of the trained actor
 
@@ -64,6 +68,7 @@ class MappoConfig(ConfigMixin):
         check_real(o, "huber_delta", self.huber_delta, 0.0, lo_open=True)
         check_int(o, "hidden", self.hidden, 1, 4096)
         check_real(o, "gain", self.gain, 0.0, 100.0, lo_open=True)
-        check_choice(o, "matmul_precision", self.matmul_precision, ("float32", "bfloat16"))
+        check_choice(o, "matmul_precision", self.matmul_precision, PRECISIONS)
+        object.__setattr__(self, "matmul_precision", matmul_precision(self.matmul_precision))
         check_int(o, "checkpoints", self.checkpoints, 2, self.episodes + 1)
         check_int(o, "final_episodes", self.final_episodes, 1, 10**7)
