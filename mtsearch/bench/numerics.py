@@ -46,7 +46,8 @@ def measure() -> dict:
         "cpu_family": cpu_family(),
         "gemm_mac_per_s": _gemm_rate(),
         "reinforce_episodes_per_s": _engine_rate(12, 3)[0],
-        "mappo_batch_s": _batch_time()[0],
+        # float32 named: "auto" would pick bf16 in one profile and float32 in the other.
+        "mappo_batch_s": _batch_time(matmul_precision="float32")[0],
     }
 
 
@@ -70,7 +71,7 @@ def run() -> dict:
         ["same, portable kernels (x86-64 profile)", same["gemm_mac_per_s"] / 1e9, "G MAC/s"],
         ["REINFORCE train episodes/s K=12, native", native["reinforce_episodes_per_s"], "1/s"],
         ["same, portable kernels (x86-64 profile)", same["reinforce_episodes_per_s"], "1/s"],
-        ["MAPPO 5-seed PPO batch, native", native["mappo_batch_s"], "s"],
+        ["MAPPO 5-seed PPO batch (float32), native", native["mappo_batch_s"], "s"],
         ["same, portable kernels (x86-64 profile)", same["mappo_batch_s"], "s"],
         [
             "slowdown GEMM / REINFORCE / MAPPO",
