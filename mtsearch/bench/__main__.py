@@ -1,4 +1,8 @@
-"""python -m mtsearch.bench: run every benchmark module present, print one table, write JSON."""
+"""python -m mtsearch.bench: run every benchmark module present, print one table, write JSON.
+
+With --device other than cpu, only the modules whose run() takes a device run (the env's
+kernels are CPU code), and each writes <name>-<device type>.json beside the CPU figures.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +15,7 @@ import sys
 from pathlib import Path
 
 from mtsearch.bench import BENCH_MODULES
+from mtsearch.cli.checks import device
 
 # The commit before the environment state became records (mtsearch/env/types.py).
 BASELINE = "fac2b09"
@@ -33,7 +38,14 @@ def main(argv: list[str] | None = None) -> int:
         help="modules that can (env) also time this commit's code side by side; '' skips "
         f"(default {BASELINE})",
     )
+    parser.add_argument(
+        "--device",
+        type=device,
+        default="cpu",
+        help="torch device for the modules that train (cpu, cuda, cuda:N; default cpu)",
+    )
     args = parser.parse_args(argv)
+    on_cpu = args.device == "cpu"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table: list[tuple[str, str, str, str]] = []
@@ -42,9 +54,18 @@ def main(argv: list[str] | None = None) -> int:
         if importlib.util.find_spec(module_name) is None:
             continue
         run = importlib.import_module(module_name).run
-        takes_baseline = "baseline" in inspect.signature(run).parameters
-        result = run(baseline=args.baseline or None) if takes_baseline else run()
-        path = out / f"{name}.json"
+        params = inspect.signature(run).parameters
+        kwargs = {}
+        if "baseline" in params:
+            kwargs["baseline"] = args.baseline or None
+        if "device" in params:
+            kwargs["device"] = args.device
+        elif not on_cpu:
+            print(f"skipped {name}: it runs on the CPU only", file=sys.stderr)
+            continue
+        result = run(**kwargs)
+        stem = name if on_cpu else f"{name}-{args.device.partition(':')[0]}"
+        path = out / f"{stem}.json"
         tmp = path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
         tmp.replace(path)
