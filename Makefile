@@ -7,8 +7,9 @@ PROFILE ?= paper
 SECTION ?= all
 WORKERS ?= 2
 ALGOS ?=
+DEVICE ?= cpu
 
-.PHONY: test reproduce bench lab lint clean-venv
+.PHONY: test reproduce bench gpu-check lab lint clean-venv
 
 # requirements-dev.txt includes requirements.txt; pyproject.toml for the editable install's metadata.
 $(STAMP): environment/requirements.txt environment/requirements-dev.txt \
@@ -34,7 +35,11 @@ reproduce: $(STAMP)
 		$(if $(ALGOS),--algos $(ALGOS))
 
 bench: $(STAMP)
-	$(PY) -m mtsearch.bench
+	$(PY) -m mtsearch.bench --device $(DEVICE)
+
+# QMIX, MAPPO and REINFORCE on cuda beside the CPU, results checked against the CPU's.
+gpu-check: $(STAMP)
+	$(PY) -m mtsearch.bench.gpu_check
 
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks/

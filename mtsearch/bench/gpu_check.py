@@ -1,0 +1,183 @@
+"""make gpu-check: QMIX, MAPPO and REINFORCE trained on cuda and on the CPU, timed side by
+side, and the cuda results checked against the CPU's.
+
+Budgets (Table 5's task, 3 agents x 15 targets, distributed start, T_max 400; 5 seeds, one
+population per algorithm and device): QMIX 200 episodes, MAPPO 100, REINFORCE 200. The two
+devices train at once in two processes, so the check takes about as long as the CPU side
+(expected under 5 minutes; unmeasured until a GPU is lent).
+
+What is compared, and to what tolerance. Both sides draw every random number on the CPU
+(numba env streams, numpy and CPU torch generators), so they play the same episodes until a
+float difference flips one action; float32 on other hardware is not bit-equal (other GEMM
+kernels, other summation orders), so only the first steps can be held tight:
+- the first episode of every run (targets found, length, reward): equal. It is played before
+  any update from the same initial weights; only an exact near-tie of two actions could
+  differ.
+- the first FIRST_STEPS train steps' network quantities of every run (QMIX: loss and mean
+  Q-taken; MAPPO: value loss and entropy; REINFORCE: entropy and gradient norm): within
+  rtol 1e-3 (atol 1e-6 for values near zero). Same data and weights give these to about
+  1e-6 relative; 1e-3 leaves room for reordered sums, and a wrong kernel misses it by far.
+- the curves' summary, each run's mean targets found over its training episodes: the two
+  sides' means over seeds within BAND_SE standard errors of their seed-to-seed spread. The
+  paired runs drift apart from the first flipped action on, at most as far as other seeds.
+TF32 is switched off and MAPPO runs in float32 on both sides, so both compute in float32.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from mtsearch.config import EnvConfig
+from mtsearch.runs import RunSpec
+
+ENV = EnvConfig()  # Table 5's task
+SEEDS = tuple(range(5))
+PROTOCOLS = {"checkpoints": 2, "final_episodes": 5}
+CASES: dict[str, dict] = {
+    "qmix": {"episodes": 200, **PROTOCOLS},
+    "mappo": {"episodes": 100, "matmul_precision": "float32", **PROTOCOLS},
+    "reinforce-ap": {"episodes": 200, **PROTOCOLS},
+}
+# The network quantities each trainer stores per train step.
+STEP_CURVES = {
+    "qmix": ("loss", "q_taken_mean"),
+    "mappo": ("value_loss", "entropy"),
+    "reinforce-ap": ("entropy", "grad_norm"),
+}
+OUTCOMES = ("targets_found", "length", "reward")
+FIRST_STEPS = 3
+RTOL, ATOL = 1e-3, 1e-6
+BAND_SE = 3.0
+
+
+def train(
+    device: str,
+    cases: Mapping[str, dict] = CASES,
+    env: EnvConfig = ENV,
+    seeds: Sequence[int] = SEEDS,
+) -> dict:
+    """Train each case as one population on `device`; what `compare` needs, as JSON values."""
+    import torch
+
+    from mtsearch.algos.registry import get_algorithm
+
+    # Plain float32 on a GPU too (TF32 would round matmul inputs to 10 mantissa bits).
+    torch.backends.cuda.matmul.allow_tf32 = False
+    torch.backends.cudnn.allow_tf32 = False
+    out = {}
+    for algo, config in cases.items():
+        specs = [RunSpec(algo, env, config, s) for s in seeds]
+        start = time.perf_counter()
+        results = list(get_algorithm(algo).train(specs, device=device))
+        wall = time.perf_counter() - start
+        # MAPPO stores a batch's diagnostics on each of its episodes: one value per step.
+        stride = specs[0].algo_config["rollout_threads"] if algo == "mappo" else 1
+        first = {}
+        for key in STEP_CURVES[algo]:
+            rows = []
+            for r in results:
+                values = r.curves[key][::stride]
+                rows.append(values[~np.isnan(values)][:FIRST_STEPS].tolist())
+            first[key] = rows
+        out[algo] = {
+            "episodes_per_s": len(seeds) * config["episodes"] / wall,
+            "first_steps": first,
+            "episode0": {k: [float(r.curves[k][0]) for r in results] for k in OUTCOMES},
+            "mean_found": [float(np.mean(r.curves["targets_found"])) for r in results],
+        }
+    return out
+
+
+def compare(ref: Mapping[str, dict], other: Mapping[str, dict]) -> list[str]:
+    """One line per quantity where `other` misses `ref` by more than the stated tolerance."""
+    failures = []
+    for algo, want in ref.items():
+        got = other[algo]
+        for key in OUTCOMES:
+            g, w = got["episode0"][key], want["episode0"][key]
+            if g != w:
+                failures.append(f"{algo}: first episode's {key} {g} != {w}")
+        for key, rows in want["first_steps"].items():
+            a, b = np.asarray(got["first_steps"][key]), np.asarray(rows)
+            if a.shape != b.shape or b.shape[-1] < FIRST_STEPS:
+                failures.append(f"{algo}: {key} has {a.shape} / {b.shape} values of train steps")
+            elif not np.allclose(a, b, rtol=RTOL, atol=ATOL):
+                worst = float(np.max(np.abs(a - b) / np.maximum(np.abs(b), ATOL)))
+                failures.append(
+                    f"{algo}: first train steps' {key} off by {worst:.2g} (rtol {RTOL})"
+                )
+        a, b = np.asarray(got["mean_found"]), np.asarray(want["mean_found"])
+        se = float(np.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b)))
+        if abs(a.mean() - b.mean()) > BAND_SE * se:
+            failures.append(
+                f"{algo}: mean targets found {a.mean():.3f} vs {b.mean():.3f}, "
+                f"outside {BAND_SE:g} standard errors ({BAND_SE * se:.3f})"
+            )
+    return failures
+
+
+def _side(device: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", __name__, "--side", device], stdout=subprocess.PIPE, text=True
+    )
+
+
+def cuda_missing() -> str | None:
+    """Why cuda cannot run here, in one line; None where it can."""
+    import torch
+
+    if torch.cuda.is_available():
+        return None
+    if torch.version.cuda is None:
+        return f"torch {torch.__version__} is a CPU-only build: install torch's CUDA wheel"
+    return "no CUDA device is visible to torch"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m mtsearch.bench.gpu_check", description=__doc__)
+    parser.add_argument("--device", default="cuda", help="the device checked against cpu")
+    parser.add_argument("--out", default="results/bench/gpu-check.json")
+    parser.add_argument("--side", help=argparse.SUPPRESS)  # a child: train one device, print
+    args = parser.parse_args(argv)
+    if args.side:
+        json.dump(train(args.side), sys.stdout)
+        return 0
+    if not args.device.startswith("cuda"):
+        parser.error(f"argument --device: {args.device!r} is invalid: allowed cuda or cuda:N")
+    why = cuda_missing()
+    if why:
+        print(f"gpu-check: no cuda here ({why}); nothing to check", file=sys.stderr)
+        return 2
+    sides = {d: _side(d) for d in ("cpu", args.device)}
+    runs = {}
+    for d, proc in sides.items():
+        stdout, _ = proc.communicate()
+        if proc.returncode:
+            print(f"gpu-check: the {d} side failed (exit {proc.returncode})", file=sys.stderr)
+            return 1
+        runs[d] = json.loads(stdout)
+    failures = compare(runs["cpu"], runs[args.device])
+    print(f"{'algo':<14}{'cpu ep/s':>10}{args.device + ' ep/s':>14}")
+    for algo in CASES:
+        rates = [runs[d][algo]["episodes_per_s"] for d in sides]
+        print(f"{algo:<14}{rates[0]:>10.1f}{rates[1]:>14.1f}")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    body = {"device": args.device, "cases": CASES, "runs": runs, "failures": failures}
+    out.write_text(json.dumps(body, indent=2, sort_keys=True) + "\n")
+    for line in failures:
+        print(f"FAIL {line}")
+    print(f"gpu-check: {'failed' if failures else 'passed'}; wrote {out}")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""make gpu-check's comparison, exercised CPU against CPU at a tiny budget, and its refusal
+where no cuda is present."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from mtsearch.bench import gpu_check
+from mtsearch.config import EnvConfig
+
+ENV = EnvConfig(n_agents=2, n_targets=3, max_steps=20)
+PROTOCOLS = {"checkpoints": 2, "final_episodes": 2}
+TINY = {
+    "qmix": {"episodes": 12, "buffer_size": 6, "batch_size": 3, **PROTOCOLS},
+    "mappo": {"episodes": 16, "rollout_threads": 4, "matmul_precision": "float32", **PROTOCOLS},
+    "reinforce-ap": {"episodes": 12, **PROTOCOLS},
+}
+
+
+@pytest.fixture(scope="module")
+def sides():
+    return [gpu_check.train("cpu", TINY, ENV, seeds=(0, 1, 2)) for _ in range(2)]
+
+
+def test_every_trainer_of_the_check_is_in_the_tiny_run():
+    assert sorted(TINY) == sorted(gpu_check.CASES) == sorted(gpu_check.STEP_CURVES)
+
+
+def test_cpu_against_cpu_passes_with_every_quantity_present(sides):
+    ref, other = sides
+    assert gpu_check.compare(ref, other) == []
+    for algo in TINY:
+        for rows in ref[algo]["first_steps"].values():
+            assert [len(r) for r in rows] == [gpu_check.FIRST_STEPS] * 3
+        assert ref[algo]["episodes_per_s"] > 0
+
+
+def test_a_loss_off_by_more_than_rtol_fails_naming_it(sides):
+    ref, other = sides
+    bad = copy.deepcopy(other)
+    bad["qmix"]["first_steps"]["loss"][1][0] *= 1 + 3 * gpu_check.RTOL
+    assert gpu_check.compare(ref, bad) == [
+        f"qmix: first train steps' loss off by 0.003 (rtol {gpu_check.RTOL})"
+    ]
+    near = copy.deepcopy(other)
+    near["qmix"]["first_steps"]["loss"][1][0] *= 1 + gpu_check.RTOL / 4
+    assert gpu_check.compare(ref, near) == []
+
+
+def test_other_first_episodes_and_a_shifted_summary_fail(sides):
+    ref, other = sides
+    bad = copy.deepcopy(other)
+    bad["mappo"]["episode0"]["length"][0] += 1
+    bad["reinforce-ap"]["mean_found"] = [v + 10.0 for v in bad["reinforce-ap"]["mean_found"]]
+    bad["qmix"]["first_steps"]["q_taken_mean"] = [
+        r[:1] for r in bad["qmix"]["first_steps"]["q_taken_mean"]
+    ]
+    lines = gpu_check.compare(ref, bad)
+    assert len(lines) == 3
+    assert lines[0].startswith("qmix: q_taken_mean has (3, 1) / (3, 3) values")
+    assert lines[1].startswith("mappo: first episode's length")
+    assert lines[2].startswith("reinforce-ap: mean targets found") and "standard errors" in lines[2]
+
+
+def test_without_cuda_it_fails_in_one_line(monkeypatch, capsys):
+    monkeypatch.setattr(gpu_check, "cuda_missing", lambda: "torch 9 is a CPU-only build")
+    assert gpu_check.main([]) == 2
+    err = capsys.readouterr().err
+    assert err == "gpu-check: no cuda here (torch 9 is a CPU-only build); nothing to check\n"
+
+
+def test_a_device_that_is_not_cuda_is_refused_by_name(capsys):
+    with pytest.raises(SystemExit):
+        gpu_check.main(["--device", "cpu"])
+    assert "argument --device: 'cpu' is invalid: allowed cuda or cuda:N" in capsys.readouterr().err
+
+
+def test_cuda_missing_is_none_exactly_where_cuda_runs():
+    import torch
+
+    assert (gpu_check.cuda_missing() is None) == torch.cuda.is_available()
