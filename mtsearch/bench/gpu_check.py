@@ -29,12 +29,14 @@ import argparse
 import json
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from mtsearch.cli.checks import device
 from mtsearch.config import EnvConfig
 from mtsearch.runs import RunSpec
 
@@ -124,10 +126,9 @@ def compare(ref: Mapping[str, dict], other: Mapping[str, dict]) -> list[str]:
     return failures
 
 
-def _side(device: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", __name__, "--side", device], stdout=subprocess.PIPE, text=True
-    )
+def _side(device: str, out: Path) -> subprocess.Popen:
+    """A child process training `device`'s side into the JSON file `out`."""
+    return subprocess.Popen([sys.executable, "-m", __name__, "--side", device, "--out", str(out)])
 
 
 def cuda_missing() -> str | None:
@@ -145,10 +146,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mtsearch.bench.gpu_check", description=__doc__)
     parser.add_argument("--device", default="cuda", help="the device checked against cpu")
     parser.add_argument("--out", default="results/bench/gpu-check.json")
-    parser.add_argument("--side", help=argparse.SUPPRESS)  # a child: train one device, print
+    parser.add_argument("--side", help=argparse.SUPPRESS)  # a child: train one device into --out
     args = parser.parse_args(argv)
+    out = Path(args.out)
     if args.side:
-        json.dump(train(args.side), sys.stdout)
+        out.write_text(json.dumps(train(args.side)))
         return 0
     if not args.device.startswith("cuda"):
         parser.error(f"argument --device: {args.device!r} is invalid: allowed cuda or cuda:N")
@@ -156,20 +158,25 @@ def main(argv: list[str] | None = None) -> int:
     if why:
         print(f"gpu-check: no cuda here ({why}); nothing to check", file=sys.stderr)
         return 2
-    sides = {d: _side(d) for d in ("cpu", args.device)}
+    try:
+        device(args.device)
+    except argparse.ArgumentTypeError as err:
+        parser.error(f"argument --device: {err}")
     runs = {}
-    for d, proc in sides.items():
-        stdout, _ = proc.communicate()
-        if proc.returncode:
-            print(f"gpu-check: the {d} side failed (exit {proc.returncode})", file=sys.stderr)
-            return 1
-        runs[d] = json.loads(stdout)
+    with tempfile.TemporaryDirectory() as tmp:
+        files = {d: Path(tmp) / f"{k}.json" for k, d in enumerate(("cpu", args.device))}
+        procs = {d: _side(d, f) for d, f in files.items()}
+        codes = {d: p.wait() for d, p in procs.items()}
+        for d, code in codes.items():
+            if code:
+                print(f"gpu-check: the {d} side failed (exit {code})", file=sys.stderr)
+                return 1
+            runs[d] = json.loads(files[d].read_text())
     failures = compare(runs["cpu"], runs[args.device])
     print(f"{'algo':<14}{'cpu ep/s':>10}{args.device + ' ep/s':>14}")
     for algo in CASES:
-        rates = [runs[d][algo]["episodes_per_s"] for d in sides]
+        rates = [runs[d][algo]["episodes_per_s"] for d in ("cpu", args.device)]
         print(f"{algo:<14}{rates[0]:>10.1f}{rates[1]:>14.1f}")
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     body = {"device": args.device, "cases": CASES, "runs": runs, "failures": failures}
     out.write_text(json.dumps(body, indent=2, sort_keys=True) + "\n")

@@ -4,6 +4,7 @@ where no cuda is present."""
 from __future__ import annotations
 
 import copy
+import json
 
 import pytest
 
@@ -81,3 +82,40 @@ def test_cuda_missing_is_none_exactly_where_cuda_runs():
     import torch
 
     assert (gpu_check.cuda_missing() is None) == torch.cuda.is_available()
+
+
+class _Done:
+    def wait(self) -> int:
+        return 0
+
+
+def _as_if_cuda(monkeypatch, sides):
+    """main() with cuda 'present' and each side's training replaced by one of `sides`."""
+    monkeypatch.setattr(gpu_check, "cuda_missing", lambda: None)
+    monkeypatch.setattr(gpu_check, "device", lambda text: text)
+    by_device = dict(zip(("cpu", "cuda"), sides, strict=True))
+
+    def side(device, out):
+        out.write_text(json.dumps(by_device[device]))
+        return _Done()
+
+    monkeypatch.setattr(gpu_check, "_side", side)
+
+
+def test_main_prints_both_rates_and_passes_on_equal_sides(monkeypatch, capsys, sides, tmp_path):
+    monkeypatch.setattr(gpu_check, "CASES", TINY)
+    _as_if_cuda(monkeypatch, sides)
+    out = tmp_path / "gpu-check.json"
+    assert gpu_check.main(["--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "cuda ep/s" in text and text.strip().endswith(f"passed; wrote {out}")
+    assert json.loads(out.read_text())["failures"] == []
+
+
+def test_main_fails_naming_what_missed(monkeypatch, capsys, sides, tmp_path):
+    monkeypatch.setattr(gpu_check, "CASES", TINY)
+    bad = copy.deepcopy(sides[1])
+    bad["mappo"]["first_steps"]["entropy"][0][2] *= 1.5
+    _as_if_cuda(monkeypatch, [sides[0], bad])
+    assert gpu_check.main(["--out", str(tmp_path / "g.json")]) == 1
+    assert "FAIL mappo: first train steps' entropy off by 0.5" in capsys.readouterr().out
