@@ -85,7 +85,8 @@ def emulated_env(name: str, cache_dir: str | os.PathLike[str]) -> dict[str, str]
 
 
 # CPU flags of native bfloat16 dot products, which oneDNN's bf16 matmuls use. Without them
-# torch falls back to a scalar loop (about 1 GFLOP/s on an AVX2 EPYC, 40x below its fp32 GEMM).
+# torch falls back to its own bf16 kernels: about 1 GFLOP/s on an AVX2 EPYC, whose fp32 GEMM
+# runs at about 85.
 NATIVE_BF16_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
 # ONEDNN_MAX_CPU_ISA values that keep oneDNN off those instructions (an emulated CPU).
 BF16_LESS_ISAS = frozenset(

@@ -36,9 +36,9 @@ class MappoConfig(ConfigMixin):
     gain: float = 0.01  # --gain (orthogonal init gain of the action head)
     # Not MAPPO's (float32 there): bfloat16 matmuls with float32 accumulation (torch.autocast;
     # norms, softmax and losses stay float32) halve the update's time on a CPU with native bf16
-    # and are ~3x slower than float32 without it. "auto" is resolved when the config is built
-    # (mtsearch.numerics.matmul_precision), so a run's key records the precision it ran in:
-    # on a bf16 CPU exactly the key of the runs stored before "auto" existed.
+    # and are ~6x slower than float32 without it (make bench). "auto" is resolved when the
+    # config is built (mtsearch.numerics.matmul_precision), so a run's key records the
+    # precision it ran in: on a bf16 CPU exactly the key of the runs stored before "auto".
     matmul_precision: str = "auto"
     checkpoints: int = 51  # paper protocol: before training and after every episodes/50
     final_episodes: int = 500  # final protocol: greedy episodes of the trained actor

@@ -2,9 +2,10 @@
 side, and the cuda results checked against the CPU's.
 
 Budgets (Table 5's task, 3 agents x 15 targets, distributed start, T_max 400; 5 seeds, one
-population per algorithm and device): QMIX 200 episodes, MAPPO 100, REINFORCE 200. The two
-devices train at once in two processes, so the check takes about as long as the CPU side
-(expected under 5 minutes; unmeasured until a GPU is lent).
+population per algorithm and device): QMIX 200 episodes, MAPPO 100, REINFORCE 200. Every
+CPU population trains in a process of its own beside one process training all three on the
+GPU, so the check takes about as long as the slower of CPU QMIX and the GPU's three (QMIX's
+CPU side: TODO min on a 2-core AVX2 EPYC; the GPU side unmeasured until a GPU is lent).
 
 What is compared, and to what tolerance. Both sides draw every random number on the CPU
 (numba env streams, numpy and CPU torch generators), so they play the same episodes until a
@@ -38,6 +39,7 @@ import numpy as np
 
 from mtsearch.cli.checks import device
 from mtsearch.config import EnvConfig
+from mtsearch.experiments.executor import prepare_worker
 from mtsearch.runs import RunSpec
 
 ENV = EnvConfig()  # Table 5's task
@@ -126,9 +128,16 @@ def compare(ref: Mapping[str, dict], other: Mapping[str, dict]) -> list[str]:
     return failures
 
 
-def _side(device: str, out: Path) -> subprocess.Popen:
-    """A child process training `device`'s side into the JSON file `out`."""
-    return subprocess.Popen([sys.executable, "-m", __name__, "--side", device, "--out", str(out)])
+def _side(device: str, algos: Sequence[str], out: Path) -> subprocess.Popen:
+    """A child process training `algos` on `device` into the JSON file `out`."""
+    cmd = [sys.executable, "-m", __name__, "--side", device, "--algos", ",".join(algos)]
+    return subprocess.Popen([*cmd, "--out", str(out)])
+
+
+def _children(cuda: str) -> list[tuple[str, tuple[str, ...]]]:
+    """(device, algorithms) of each child: one CPU child per algorithm, each on its own core,
+    so the CPU side takes as long as QMIX's; one for the GPU, whose runs share it in turn."""
+    return [*(("cpu", (a,)) for a in CASES), (cuda, tuple(CASES))]
 
 
 def cuda_missing() -> str | None:
@@ -147,10 +156,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default="cuda", help="the device checked against cpu")
     parser.add_argument("--out", default="results/bench/gpu-check.json")
     parser.add_argument("--side", help=argparse.SUPPRESS)  # a child: train one device into --out
+    parser.add_argument("--algos", help=argparse.SUPPRESS)  # ... these of CASES
     args = parser.parse_args(argv)
     out = Path(args.out)
     if args.side:
-        out.write_text(json.dumps(train(args.side)))
+        prepare_worker()  # one compute thread, freed memory reused: as reproduce's workers
+        out.write_text(json.dumps(train(args.side, {a: CASES[a] for a in args.algos.split(",")})))
         return 0
     if not args.device.startswith("cuda"):
         parser.error(f"argument --device: {args.device!r} is invalid: allowed cuda or cuda:N")
@@ -162,16 +173,18 @@ def main(argv: list[str] | None = None) -> int:
         device(args.device)
     except argparse.ArgumentTypeError as err:
         parser.error(f"argument --device: {err}")
-    runs = {}
+    runs: dict[str, dict] = {"cpu": {}, args.device: {}}
     with tempfile.TemporaryDirectory() as tmp:
-        files = {d: Path(tmp) / f"{k}.json" for k, d in enumerate(("cpu", args.device))}
-        procs = {d: _side(d, f) for d, f in files.items()}
-        codes = {d: p.wait() for d, p in procs.items()}
-        for d, code in codes.items():
+        children = [
+            (d, a, Path(tmp) / f"{k}.json") for k, (d, a) in enumerate(_children(args.device))
+        ]
+        procs = [_side(d, a, f) for d, a, f in children]
+        codes = [p.wait() for p in procs]
+        for (d, algos, f), code in zip(children, codes, strict=True):
             if code:
-                print(f"gpu-check: the {d} side failed (exit {code})", file=sys.stderr)
+                print(f"gpu-check: {','.join(algos)} on {d} failed (exit {code})", file=sys.stderr)
                 return 1
-            runs[d] = json.loads(files[d].read_text())
+            runs[d].update(json.loads(f.read_text()))
     failures = compare(runs["cpu"], runs[args.device])
     print(f"{'algo':<14}{'cpu ep/s':>10}{args.device + ' ep/s':>14}")
     for algo in CASES:

@@ -95,8 +95,8 @@ def _as_if_cuda(monkeypatch, sides):
     monkeypatch.setattr(gpu_check, "device", lambda text: text)
     by_device = dict(zip(("cpu", "cuda"), sides, strict=True))
 
-    def side(device, out):
-        out.write_text(json.dumps(by_device[device]))
+    def side(device, algos, out):
+        out.write_text(json.dumps({a: by_device[device][a] for a in algos}))
         return _Done()
 
     monkeypatch.setattr(gpu_check, "_side", side)
@@ -119,3 +119,19 @@ def test_main_fails_naming_what_missed(monkeypatch, capsys, sides, tmp_path):
     _as_if_cuda(monkeypatch, [sides[0], bad])
     assert gpu_check.main(["--out", str(tmp_path / "g.json")]) == 1
     assert "FAIL mappo: first train steps' entropy off by 0.5" in capsys.readouterr().out
+
+
+def test_every_case_trains_once_on_each_device():
+    children = gpu_check._children("cuda:0")
+    for dev in ("cpu", "cuda:0"):
+        assert sorted(a for d, algos in children if d == dev for a in algos) == sorted(TINY)
+
+
+def test_a_side_child_writes_its_algorithms(monkeypatch, tmp_path):
+    monkeypatch.setattr(gpu_check, "CASES", TINY)
+    # Not this process's threads and heap: tests after this one run with the suite's.
+    monkeypatch.setattr(gpu_check, "prepare_worker", lambda: None)
+    out = tmp_path / "side.json"
+    assert gpu_check.main(["--side", "cpu", "--algos", "reinforce-ap", "--out", str(out)]) == 0
+    side = json.loads(out.read_text())
+    assert list(side) == ["reinforce-ap"] and len(side["reinforce-ap"]["mean_found"]) == 5
