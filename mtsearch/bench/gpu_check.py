@@ -4,8 +4,9 @@ side, and the cuda results checked against the CPU's.
 Budgets (Table 5's task, 3 agents x 15 targets, distributed start, T_max 400; 5 seeds, one
 population per algorithm and device): QMIX 200 episodes, MAPPO 100, REINFORCE 200. Every
 CPU population trains in a process of its own beside one process training all three on the
-GPU, so the check takes about as long as the slower of CPU QMIX and the GPU's three (QMIX's
-CPU side: TODO min on a 2-core AVX2 EPYC; the GPU side unmeasured until a GPU is lent).
+GPU, so the check takes about as long as the slower of CPU QMIX and the GPU's three. QMIX's
+CPU side took 5.4 min (3.1 episodes/s) on one thread of a loaded 2-core AVX2 EPYC, so the
+5-minute goal rests on the GPU host's CPU; the GPU side is unmeasured until a GPU is lent.
 
 What is compared, and to what tolerance. Both sides draw every random number on the CPU
 (numba env streams, numpy and CPU torch generators), so they play the same episodes until a
