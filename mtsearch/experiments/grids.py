@@ -53,9 +53,10 @@ class Profile:
     seeds: dict[str, int]  # runs per section
     checkpoints: int | None = None  # paper protocol size; None = the algorithm's default (51)
     final_episodes: int | None = None  # final protocol size; None = the algorithm's default
-    # The Q-learners' numerics (marl.config.NUMERICS); None = this code's. The paper profile
-    # reports its stored numerics-1 runs until their numerics-2 rerun is stored.
-    q_numerics: int | None = None
+    # Config values held at those of the stored runs, for the algorithms with such a field
+    # (others ignore them): the paper profile reports its stored Table 5 runs, trained with the
+    # Q code of numerics 1 and MAPPO in bfloat16, whatever this code and this CPU would pick.
+    stored_as: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def n_seeds(self, section: str) -> int:
         return self.seeds[section]
@@ -66,7 +67,7 @@ PAPER = Profile(
     episodes=10_000,
     max_steps=400,
     seeds={"5.2.1": 5, "5.2.2": 3, "5.2.3": 3, "5.3": 5, "5.4": 5},
-    q_numerics=1,
+    stored_as={"numerics": 1, "matmul_precision": "bfloat16"},
 )
 # Cost grows with policy steps per population, so every part of the budget is cut: a
 # checkpoint every 2 episodes, and short episodes.
@@ -146,7 +147,7 @@ def _budget(algo: str, profile: Profile) -> dict[str, Any]:
         "episodes": profile.episodes,
         "checkpoints": profile.checkpoints,
         "final_episodes": profile.final_episodes,
-        "numerics": profile.q_numerics,
+        **profile.stored_as,
     }
     return {k: v for k, v in budget.items() if k in fields and v is not None}
 

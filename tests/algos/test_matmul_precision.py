@@ -39,21 +39,37 @@ AVX2 = {"sse2", "avx", "avx2", "fma"}
 AVX512 = AVX2 | {"avx512f", "avx512bw", "avx512vl", "avx512dq"}
 
 
-def _mappo_cell_keys() -> list[str]:
+def _cell() -> tuple:
+    """The paper profile's Table 5 MAPPO specs (the profile holds them at bfloat16)."""
     (cell,) = [c for c in section_cells("5.4", PAPER) if c.where["algo"] == "mappo"]
-    return [s.name for s in cell.specs]
+    return cell.specs
 
 
-def test_the_stored_mappo_runs_are_the_grid_on_a_bf16_cpu(cpu):
+def _mappo_cell_keys() -> list[str]:
+    return [s.name for s in _cell()]
+
+
+def test_the_stored_mappo_runs_are_the_paper_grid_on_every_cpu(cpu):
     stored = {p.stem for p in STORED_MAPPO}
     assert len(stored) == PAPER.n_seeds("5.4")
     assert all(
         json.loads(p.read_text())["spec"]["algo_config"]["matmul_precision"] == "bfloat16"
         for p in STORED_MAPPO
     )
-    for flags in (AVX512 | {"avx512_bf16"}, AVX512 | {"amx_bf16", "amx_tile"}):
+    for flags in (AVX2, AVX512, AVX512 | {"avx512_bf16"}, AVX512 | {"amx_bf16", "amx_tile"}):
         cpu(flags)
         assert set(_mappo_cell_keys()) == stored
+
+
+def test_auto_is_bfloat16_on_a_bf16_cpu_and_the_stored_keys_there(cpu):
+    stored = {p.stem for p in STORED_MAPPO}
+    for flags in (AVX512 | {"avx512_bf16"}, AVX512 | {"amx_bf16", "amx_tile"}):
+        cpu(flags)
+        assert MappoConfig().matmul_precision == "bfloat16"
+        auto = [
+            s.replace(algo_config={**s.algo_config, "matmul_precision": "auto"}) for s in _cell()
+        ]
+        assert {s.name for s in auto} == stored
 
 
 def test_a_cpu_without_native_bf16_trains_other_runs_in_float32(cpu):
@@ -61,7 +77,10 @@ def test_a_cpu_without_native_bf16_trains_other_runs_in_float32(cpu):
     for flags, isa in ((AVX2, None), (AVX512, None), (AVX512 | {"avx512_bf16"}, "AVX2")):
         cpu(flags, isa)
         assert MappoConfig().matmul_precision == "float32"
-        assert not set(_mappo_cell_keys()) & stored
+        auto = [
+            s.replace(algo_config={**s.algo_config, "matmul_precision": "auto"}) for s in _cell()
+        ]
+        assert not {s.name for s in auto} & stored
 
 
 def test_an_explicit_precision_is_kept_on_every_cpu(cpu):
