@@ -7,4 +7,4 @@ results/bench/<name>.json. `run(device=...)` where a module can train on another
 gpu_check is not one of them: it is `make gpu-check`, a pass/fail comparison of cuda with cpu.
 """
 
-BENCH_MODULES = ("env", "train", "baselines", "mappo", "numerics")
+BENCH_MODULES = ("env", "train", "baselines", "floor", "mappo", "numerics")

@@ -1,4 +1,4 @@
-"""Train steps against their arithmetic (issue: §5.4 at the speed of its arithmetic).
+"""Train steps against their arithmetic: the multiply-adds they need at the machine's GEMM rate.
 
 For each value-based baseline, one 5-seed train step (32 episodes per run, the paper's 3 × 15
 config): its multiply-adds, counted by code from the shapes of every matmul the step runs
@@ -6,7 +6,8 @@ config): its multiply-adds, counted by code from the shapes of every matmul the 
 steps a batch of the stored runs' episode lengths actually has; the rate of one large fp32
 matmul measured in the same run; their quotient, the floor; the measured step and the ratio.
 Every timing is the fastest of alternating rounds (the machine may be shared), one thread.
-Beside it the rollout: 5 seeds' ε-greedy episodes/s against the environment stepping alone.
+Beside it the rollout: 5 seeds' ε-greedy episodes/s against the environment stepping alone,
+and the updates of REINFORCE and MAPPO (5 runs) against theirs, for comparison (no goal).
 """
 
 from __future__ import annotations
@@ -158,6 +159,81 @@ def _rollout_rates(device, rounds: int) -> dict[str, float]:
     return {name: SEEDS / s for name, s in best.items()}
 
 
+def _reinforce_update(device, rounds: int) -> dict:
+    """REINFORCE's update of 5 runs after one episode each: multiply-adds of its torch matmuls
+    (over T_max rows, scaled to the episodes' steps) plus its numba BPTT's per-row products
+    d logits·W_headᵀ and dgh·W_hhᵀ, from the weights' shapes."""
+    from mtsearch.algos.reinforce import ReinforceConfig, ReinforceTrainer
+
+    env = EnvConfig(start="distributed")
+    tr = ReinforceTrainer([env] * SEEDS, [ReinforceConfig()] * SEEDS, list(range(SEEDS)))
+    stack, update = tr.stack, tr.stack.accumulate_grads
+    seen: dict[str, list] = {"s": [], "macs": [], "real": []}
+
+    def timed_update(xs, rec, lengths, loss_fn):
+        k, t, r, _ = xs.shape
+        counter = MacCounter()
+        with counter:
+            update(xs, rec, lengths, loss_fn)
+        t0 = time.perf_counter()
+        out = update(xs, rec, lengths, loss_fn)
+        seen["s"].append(time.perf_counter() - t0)
+        real = int(np.sum(lengths)) * r  # rows of real steps, all runs
+        numba = sum(_per_row(stack.params[w]) for w in ("w_head", "w_hh")) * real
+        seen["macs"].append(counter.macs * np.sum(lengths) / (k * t) + numba)
+        seen["real"].append(float(np.mean(lengths)))
+        return out
+
+    stack.accumulate_grads = timed_update
+    for ep in range(rounds + 1):
+        tr._train_batch(ep)
+    return _update_result(seen, skip_first=True)
+
+
+def _per_row(w: torch.Tensor) -> int:
+    """Multiply-adds of one row through run-stacked weights w [K, in, out], per run."""
+    return int(w.shape[-2] * w.shape[-1])
+
+
+def _mappo_update(device, rounds: int) -> dict:
+    """MAPPO's PPO update of 5 runs after one batch each (the batch minus its rollout),
+    multiply-adds scaled from all steps to the valid ones."""
+    from mtsearch.bench.mappo import _trainer
+
+    tr = _trainer()
+    rollout = tr._rollout
+    seen: dict[str, list] = {"s": [], "macs": [], "real": [], "roll_s": [], "roll_macs": []}
+    counter = MacCounter()
+
+    def timed_rollout(episode):
+        before, t0 = counter.macs, time.perf_counter()
+        b = rollout(episode)
+        seen["roll_s"].append(time.perf_counter() - t0)
+        seen["roll_macs"].append(counter.macs - before)
+        valid = b["valid"]
+        seen["real"].append(float(valid.sum(1).mean()))
+        seen["frac"] = float(valid.mean())
+        return b
+
+    tr._rollout = timed_rollout
+    e = tr.cfg.rollout_threads
+    for b in range(rounds + 1):
+        counter.macs = 0
+        with counter:
+            t0 = time.perf_counter()
+            tr._train_batch(b * e)
+            wall = time.perf_counter() - t0
+        seen["s"].append(wall - seen["roll_s"][-1])
+        seen["macs"].append((counter.macs - seen["roll_macs"][-1]) * seen["frac"])
+    return _update_result(seen, skip_first=True)
+
+
+def _update_result(seen: dict, skip_first: bool) -> dict:
+    first = 1 if skip_first and len(seen["s"]) > 1 else 0
+    i = first + int(np.argmin(seen["s"][first:]))
+    return {"step_s": seen["s"][i], "macs": seen["macs"][i], "mean_length": seen["real"][i]}
+
+
 def run(device: str = "cpu", rounds: int = 3) -> dict:
     """Measure every Q-learner's floor and ratio, and the rollout (a few minutes)."""
     threads = torch.get_num_threads()
@@ -198,22 +274,29 @@ def _measure(device: torch.device, rounds: int) -> dict:
             rate = max(rate, gemm_rate())
             for name, batch in batches.items():
                 best[name] = min(best[name], _timed(lambda b=batch, lr=lr: lr.train_step(b, 1)))
-        res = {"gemm_mac_per_s": rate, "mac_per_episode_step": per_step}
+        res = {"gemm_mac_per_s": rate, "mac_per_episode_step": float(per_step)}
         for name, lengths in (("full", full), ("stored lengths", real)):
             macs = per_step * lengths.sum()
             floor = macs / rate
             res[name] = {
                 "mean_length": float(lengths.mean()),
-                "macs": macs,
-                "floor_s": floor,
+                "macs": float(macs),
+                "floor_s": float(floor),
                 "step_s": best[name],
-                "ratio": best[name] / floor,
+                "ratio": float(best[name] / floor),
             }
-            rows.append([f"{algo} 5-seed step, {name}: ratio to floor", best[name] / floor, "x"])
+            label = f"{algo} 5-seed step, {name}: ratio to floor"
+            rows.append([label, res[name]["ratio"], "x"])
         rows.append([f"{algo} 5-seed step, stored lengths", best["stored lengths"], "s"])
-        rows.append([f"{algo} floor, stored lengths", res["stored lengths"]["floor_s"], "s"])
+        rows.append([f"{algo} floor, stored lengths", float(res["stored lengths"]["floor_s"]), "s"])
         res["lengths_from"] = "stored runs" if stored is not None else "none stored: full"
         out["algos"][algo] = res
+    for algo, measure in (("reinforce-ap", _reinforce_update), ("mappo", _mappo_update)):
+        res = measure(device, rounds)
+        res["floor_s"] = res["macs"] / rate
+        res["ratio"] = res["step_s"] / res["floor_s"]
+        out["updates"] = {**out.get("updates", {}), algo: res}
+        rows.append([f"{algo} 5-run update: ratio to floor", res["ratio"], "x"])
     out["gemm_mac_per_s"] = rate
     rates = _rollout_rates(device, rounds)
     out["rollout_episodes_per_s_5_seeds"] = rates["rollout"]

@@ -13,24 +13,17 @@ from tests.pins import CASES, check_exact, digests, population
 
 INTEL = "GenuineIntel AVX512"
 AMD = "AuthenticAMD AVX2"
-# The Q learners, the heuristics and IQL's game give the same bits on both families.
+# The heuristics give the same bits on both families, and so did the Q learners' numerics 1;
+# their numerics 2 (a fastmath acting kernel) is pinned for the family it was computed on.
 EXACT = {
-    "iql": dict.fromkeys(
-        (INTEL, AMD), "450ede3a069bdbc3f68564967f2af54de90d3518a8f0424e881da421d212358a"
-    ),
+    "iql": {AMD: "e51266ddb68c450d74d31ef1eeb8acf53b3121f9cb93d9804430e7adf07af5b5"},
     "mappo": {
         INTEL: "99b31d2a723a0d018c06c015eee44e80a6fac802ad727b08f56e6db8936134aa",
         AMD: "aa87a29f4e2b35531d67282d39dcbb09d42464f439e3bfad7dc4f9b493927c6c",
     },
-    "maven": dict.fromkeys(
-        (INTEL, AMD), "f5aa56bd24ca2615ad15810ba94608d48098719a54bf02d734a817bab3cdefa4"
-    ),
-    "qmix": dict.fromkeys(
-        (INTEL, AMD), "fdc7e8e55a7627df8e2d941c0ad9a6f486658e20fb5b756051056efb2198f534"
-    ),
-    "qtran": dict.fromkeys(
-        (INTEL, AMD), "fc9e13cb9fef9302b0e2755c36e1ba0e3f6ad14ce606060d0473da1958c001d8"
-    ),
+    "maven": {AMD: "c75b644b2f58c12fed541dd26b4e9e5bc2578bc78f39bdcc8977da987bc8db0c"},
+    "qmix": {AMD: "be8125a40207610127d578417f11660e6ae27cd5160084e9b0d4bbad414a1a3a"},
+    "qtran": {AMD: "251367d90caf53ed24702a3ddc5f9c60e12c8167ab506aa6af2323e75f7e1aba"},
     "random": dict.fromkeys(
         (INTEL, AMD), "d1189d64c3d462c2d02f63b6d761e524c7dfd1071219eacf69a3ce758e5ef0b2"
     ),
@@ -43,11 +36,11 @@ EXACT = {
     ),
 }
 OUTCOMES = {
-    "iql": "a8e8c0ac92f4812bf10615f5d2c721f64fdbc8d52faa62928e7304420bec8fd1",
+    "iql": "996471589ed4f1eefa4a1dac3ec81689c286e5f8b02bb74e0e1d6f8f2cf96738",
     "mappo": "b2edaf3559e78877681e62b16ac4f5b8407a8c27a97c8e60977842cc809a928c",
-    "maven": "f59fe93be77fa6e20ea7cf9b3fcb95c655f9d8a7170ae50d4c5b7bfac1514249",
-    "qmix": "45018f886614a040e89178375352723b6a82fac07e66218a56854fec3438d4ca",
-    "qtran": "1f86ab073a40e0851c189fd1fabc8c965e4cd733920793b14ec00a231e3a26d3",
+    "maven": "0350fc0d7677308012b404291222af55d7b978f360a3ba852fb56f956953152e",
+    "qmix": "e7a756e14194a3627fe03e546286c2bb0a76f19b0c40fb15295d096b5921f368",
+    "qtran": "4d9eef87f0f9c6e87a705f69d6bd06a096609a6c02fa1b8ef47a368b34cab52c",
     "random": "d1189d64c3d462c2d02f63b6d761e524c7dfd1071219eacf69a3ce758e5ef0b2",
     "reinforce-ap": "05c006662f9d676d3131566307899bc186b6bf03dce44146b417c528829d8b6b",
     "sweep-cover": "578ac586e378a9f85b654f0d64959b9c64cfabbf870b172937d60e2ef0d4a3f0",

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 import pytest
 import torch
@@ -22,17 +20,6 @@ CASES = {
 }
 STATS = ("grad_norm", "td_error_abs", "q_taken_mean", "target_mean")
 
-# sha256 of 4 train steps' losses and the final parameters, computed by the code before
-# last_stats existed (train_step and the mixers' losses computed no statistics then). A change
-# means the statistics leaked into the training numbers (or the platform's float kernels differ).
-PINNED = {
-    "iql": "526b7b6eb593f564fb7bd49c49e0185bce2d9233fe7c61227cad353dd20909e2",
-    "vdn": "31e9030ca34bc8494982b2d40b4fd0b7c1bab286b3992c0eb29abaa6dd8897e2",
-    "qmix": "630e464c3557b444ecc629c03ca216c7f7106b3857d0669488040f26e75435ee",
-    "qtran": "e22b1045b41a3038c17c28e55285879641f076a8df5def2cbc931cde16b80665",
-    "maven": "69f76c70de7779f6eb5b77b50f29f5d24241189138c092cd3d0969a2306b514a",
-}
-
 
 def _learner(name: str, **kw) -> QLearner:
     mixer, cfg_cls, noise = CASES[name]
@@ -42,18 +29,6 @@ def _learner(name: str, **kw) -> QLearner:
 
 def _step_batch(step: int):
     return _batch(_episodes(2, 3, [[2, 5, 6], [6, 1, 3]], [[1, 0, 1], [0, 1, 0]], seed=step))
-
-
-@pytest.mark.parametrize("name", sorted(CASES))
-def test_training_numbers_are_those_pinned_before_the_statistics(name):
-    lr = _learner(name, run_block=1)
-    h = hashlib.sha256()
-    for step in range(1, 5):
-        h.update(lr.train_step(_step_batch(step), step).tobytes())
-        assert sorted(lr.last_stats) == sorted(STATS)
-    for n in sorted(lr.params):
-        h.update(lr.params[n].detach().numpy().tobytes())
-    assert h.hexdigest() == PINNED[name]
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
