@@ -27,7 +27,7 @@ from mtsearch.alloc import reuse_freed_memory
 from mtsearch.config import EnvConfig
 from mtsearch.env import BatchedSearchEnv, observation_dim, state_dim
 
-SEEDS, BATCH, T_MAX = 5, 32, 400
+SEEDS, BATCH, T_MAX, EPISODES = 5, 32, 400, 10_000
 GEMM_N = 2048  # the rate's matmul: 2048 × 2048 × 2048
 ALGOS = {
     "iql": (NoMixer, QConfig, 0),
@@ -299,6 +299,16 @@ def _measure(device: torch.device, rounds: int) -> dict:
         rows.append([f"{algo} 5-run update: ratio to floor", res["ratio"], "x"])
     out["gemm_mac_per_s"] = rate
     rates = _rollout_rates(device, rounds)
+    # One 5-seed task of Table 5 per algorithm: a rollout round and a train step per episode,
+    # plus the protocols' greedy episodes (51 checkpoints + 500 final per run) at rollout speed.
+    per_round = {
+        a: r["stored lengths"]["step_s"] + SEEDS / rates["rollout"] for a, r in out["algos"].items()
+    }
+    evaluation = (51 + 500) * SEEDS / rates["rollout"]
+    hours = {a: (EPISODES * s + evaluation) / 3600 for a, s in per_round.items()}
+    out["table5_task_hours"] = hours
+    rows += [[f"{a} 5-seed task of Table 5, projected", h, "h"] for a, h in hours.items()]
+    rows.append(["Table 5's five tasks on 2 workers, projected", sum(hours.values()) / 2, "h"])
     out["rollout_episodes_per_s_5_seeds"] = rates["rollout"]
     out["env_alone_episodes_per_s_5_envs"] = rates["env"]
     rows.insert(0, ["fp32 GEMM 2048^3, one thread", rate / 1e9, "G MAC/s"])
