@@ -12,6 +12,7 @@ and the updates of REINFORCE and MAPPO (5 runs) against theirs, for comparison (
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import time
 
@@ -234,6 +235,44 @@ def _update_result(seen: dict, skip_first: bool) -> dict:
     return {"step_s": seen["s"][i], "macs": seen["macs"][i], "mean_length": seen["real"][i]}
 
 
+def _step_server(conn, threads: int) -> None:
+    """A process timing 5-seed QMIX steps (full-length batch) on request, on `threads`."""
+    reuse_freed_memory()
+    torch.set_num_threads(threads)
+    lr = _learner("qmix", "cpu")
+    buf = filled_buffer(np.full((SEEDS, BATCH), T_MAX))
+    batch = buf.sample([np.random.default_rng(i) for i in range(SEEDS)], BATCH)
+    lr.train_step(batch, 1)
+    while conn.recv():
+        conn.send(_timed(lambda: lr.train_step(batch, 1)))
+
+
+def _thread_scaling(rounds: int) -> dict[str, float]:
+    """Train steps per second of two one-thread processes stepping at once (two algorithms on
+    two workers) against one process on two threads."""
+    ctx = multiprocessing.get_context("spawn")
+    servers = []
+    for threads in (1, 1, 2):
+        mine, theirs = ctx.Pipe()
+        proc = ctx.Process(target=_step_server, args=(theirs, threads))
+        proc.start()
+        servers.append((mine, proc))
+    pair, alone = servers[:2], servers[2]
+    best_pair, best_alone = float("inf"), float("inf")
+    try:
+        for _ in range(rounds + 1):
+            for conn, _ in pair:
+                conn.send(True)
+            best_pair = min(best_pair, max(conn.recv() for conn, _ in pair))
+            alone[0].send(True)
+            best_alone = min(best_alone, alone[0].recv())
+    finally:
+        for conn, proc in servers:
+            conn.send(False)
+            proc.join()
+    return {"two_processes_one_thread": 2 / best_pair, "one_process_two_threads": 1 / best_alone}
+
+
 def run(device: str = "cpu", rounds: int = 3) -> dict:
     """Measure every Q-learner's floor and ratio, and the rollout (a few minutes)."""
     threads = torch.get_num_threads()
@@ -309,6 +348,13 @@ def _measure(device: torch.device, rounds: int) -> dict:
     out["table5_task_hours"] = hours
     rows += [[f"{a} 5-seed task of Table 5, projected", h, "h"] for a, h in hours.items()]
     rows.append(["Table 5's five tasks on 2 workers, projected", sum(hours.values()) / 2, "h"])
+    if device.type == "cpu" and (os.cpu_count() or 1) >= 2:
+        scaling = _thread_scaling(rounds)
+        out["qmix_steps_per_s_on_2_cores"] = scaling
+        rows += [
+            ["qmix steps/s, 2 processes x 1 thread", scaling["two_processes_one_thread"], "1/s"],
+            ["qmix steps/s, 1 process x 2 threads", scaling["one_process_two_threads"], "1/s"],
+        ]
     out["rollout_episodes_per_s_5_seeds"] = rates["rollout"]
     out["env_alone_episodes_per_s_5_envs"] = rates["env"]
     rows.insert(0, ["fp32 GEMM 2048^3, one thread", rate / 1e9, "G MAC/s"])
