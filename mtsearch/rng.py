@@ -73,6 +73,35 @@ def normal_pair(state):
     return r * math.cos(a), r * math.sin(a)
 
 
+@njit(cache=True, inline="always")
+def _next_u64_of(rng, b):
+    """next_u64 of stream rng[b] of a state table [B, 4], without the view rng[b] (a view
+    costs a reference count per draw in a loop over envs)."""
+    result = _rotl(rng[b, 1] * uint64(5), 7) * uint64(9)
+    t = rng[b, 1] << uint64(17)
+    rng[b, 2] ^= rng[b, 0]
+    rng[b, 3] ^= rng[b, 1]
+    rng[b, 1] ^= rng[b, 2]
+    rng[b, 0] ^= rng[b, 3]
+    rng[b, 2] ^= t
+    rng[b, 3] = _rotl(rng[b, 3], 45)
+    return result
+
+
+@njit(cache=True, inline="always")
+def uniform_of(rng, b):
+    """uniform(rng[b]), the same number, without the view."""
+    return float(_next_u64_of(rng, b) >> uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, inline="always")
+def normal_pair_of(rng, b):
+    """normal_pair(rng[b]), the same numbers, without the view."""
+    r = math.sqrt(-2.0 * math.log(1.0 - uniform_of(rng, b)))
+    a = 2.0 * math.pi * uniform_of(rng, b)
+    return r * math.cos(a), r * math.sin(a)
+
+
 @njit(cache=True)
 def gamma(state, shape):
     """Gamma(shape, 1) by Marsaglia-Tsang; shape < 1 uses the U^(1/shape) boost."""

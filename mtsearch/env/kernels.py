@@ -30,7 +30,7 @@ import math
 from numba import njit, prange, uint64
 
 from mtsearch.env.generator import episode_targets
-from mtsearch.env.motion import DRIFT, drift_velocities, move_targets
+from mtsearch.env.motion import DRIFT, EVASIVE, bounce_out, drift, drift_velocities, walk
 from mtsearch.env.obstacles import inside, keep_out, place_episode, sense
 from mtsearch.env.types import EnvState, EnvTables, Scratch, StepOut
 from mtsearch.rng import uniform
@@ -295,7 +295,9 @@ def reset_kernel(env, mask):
             s.target_pos[b],
         )
         if tables.obstacles:
-            keep_out(s.rng[b], drew_uniform, s.obstacles[b], radius, width, height, s.target_pos[b])
+            keep_out(
+                s.rng[b], drew_uniform, s.obstacles, b, radius, width, height, s.target_pos[b]
+            )
         if tables.motion:
             s.target_vel[b] = 0.0  # SPEC §7: walks start at rest
             if int(params[p, P_MOTION]) == DRIFT:
@@ -387,7 +389,7 @@ def observe_obstacles(tables, state, obs):
         for i in range(agents.shape[1]):
             x, y = agents[A_X, i, b], agents[A_Y, i, b]
             c, s = agents[A_COS, i, b], agents[A_SIN, i, b]
-            near, cos_b, sin_b = sense(x, y, c, s, obstacles[b], radius, inv_rv)
+            near, cos_b, sin_b = sense(x, y, c, s, obstacles, b, radius, inv_rv)
             obs[b, i, col] = near
             obs[b, i, col + 1] = cos_b
             obs[b, i, col + 2] = sin_b
@@ -518,16 +520,16 @@ def _move_rules(done, envp, yawed, agents, moved):
     _closest(agents, moved)
 
 
-@njit(cache=True, error_model="numpy")
-def _block(b, p, params, state, prev):
+@njit(cache=True, error_model="numpy", inline="always")
+def _unblock(b, p, params, state, prev):
     """SPEC §7: every agent of env b that ended inside an obstacle gets back its position (and
     boundary contact) from before the step; its heading keeps the step's turn, as at the
     boundary (SPEC §1 step 2), so it can turn away. Returns how many did."""
-    agents, obstacles = state.agents, state.obstacles[b]
+    agents, obstacles = state.agents, state.obstacles
     radius2 = params[p, P_OBST_R2]
     n = 0
     for i in range(agents.shape[1]):
-        if inside(agents[A_X, i, b], agents[A_Y, i, b], obstacles, radius2) >= 0:
+        if inside(agents[A_X, i, b], agents[A_Y, i, b], obstacles, b, radius2) >= 0:
             agents[A_X, i, b] = prev[A_X, i, b]
             agents[A_Y, i, b] = prev[A_Y, i, b]
             agents[A_CONTACT, i, b] = prev[A_CONTACT, i, b]
@@ -535,30 +537,57 @@ def _block(b, p, params, state, prev):
     return n
 
 
+# Not inlined: step_kernel's main loop calls it only after a push, and stays leaner without it.
 @njit(cache=True, error_model="numpy")
-def _move_live(b, p, params, state):
-    """SPEC §7: env b's live targets move, after the agents' move and before steps 3-6."""
+def _block(b, p, params, state, prev):
+    """_unblock of env b."""
+    return _unblock(b, p, params, state, prev)
+
+
+@njit(cache=True, error_model="numpy")
+def _block_all(tables, state, scratch):
+    """_block for every env not done, after the move: a blocked move is not made and costs
+    r_o = r_p (moved[M_PAID]; a clipped move ends on the edge, outside every obstacle: it
+    never pays twice), and counts as an obstacle contact."""
+    params, pidx, moved = tables.params, tables.pidx, scratch.moved
     s = state
-    n = s.n_live[b]
-    motion = (params[p, P_VMAX], params[p, P_SIGMA], params[p, P_EVADE_R2], params[p, P_VE])
-    move_targets(
-        int(params[p, P_MOTION]),
-        s.rng[b],
-        motion,
-        params[p, P_WIDTH],
-        params[p, P_HEIGHT],
-        s.agents[A_X],
-        s.agents[A_Y],
-        b,
-        s.obstacles[b],
-        params[p, P_OBST_R],
-        s.target_pos[b],
-        s.target_vel[b],
-        s.live[b],
-        s.live_xy[b],
-        n,
-    )
-    _pad(b, s.live_xy, n)
+    for b in range(s.done.shape[0]):
+        if s.done[b]:
+            continue
+        blocked = _unblock(b, pidx[b], params, s, scratch.prev)
+        if blocked:
+            s.contacts[b] += blocked
+            moved[M_PAID, b] += blocked
+            moved[M_CLOSEST2, b] = _closest_pair(b, s.agents)  # _move's is of the moves
+
+
+@njit(cache=True, error_model="numpy")
+def _move_live(tables, state):
+    """SPEC §7: the live targets of every env not done move (motion.py), after the agents'
+    move and before steps 3-6."""
+    params, pidx = tables.params, tables.pidx
+    s = state
+    live, live_xy, vel = s.live, s.live_xy, s.target_vel
+    ax, ay = s.agents[A_X], s.agents[A_Y]
+    for b in range(s.done.shape[0]):
+        p = pidx[b]
+        mode = int(params[p, P_MOTION])
+        if s.done[b] or mode == 0:
+            continue
+        n = s.n_live[b]
+        width, height = params[p, P_WIDTH], params[p, P_HEIGHT]
+        if mode == DRIFT:
+            drift(b, n, width, height, live, live_xy, vel)
+        else:
+            motion = (params[p, P_VMAX], params[p, P_SIGMA], params[p, P_EVADE_R2], params[p, P_VE])
+            walk(b, n, mode == EVASIVE, s.rng, motion, width, height, ax, ay, live, live_xy, vel)
+        if tables.obstacles:
+            bounce_out(b, n, s.obstacles, params[p, P_OBST_R], width, height, live, live_xy, vel)
+        for k in range(n):
+            j = live[b, k]
+            s.target_pos[b, j, 0] = live_xy[b, 0, k]
+            s.target_pos[b, j, 1] = live_xy[b, 1, k]
+        _pad(b, live_xy, n)
 
 
 # Not inlined: rarely run, and kept out of step_kernel's main loop it leaves that loop leaner.
@@ -642,6 +671,12 @@ def step_kernel(actions, tables, state, scratch, out):
         _move_rules(s.done, envp, yawed, agents, moved)
     else:
         _move(s.done, envp, yawed, agents, moved)
+    # SPEC §7, every env at once (no draws, or draws from each env's own stream before its
+    # detection draws): moves into obstacles undone, then the live targets move.
+    if tables.obstacles:
+        _block_all(tables, s, scratch)
+    if tables.motion:
+        _move_live(tables, s)
 
     # Steps 3-8 env by env in one pass: with the move out of it, one pass measured faster than
     # two (with the move in it too, the loop body ran ~40 % slower; register pressure).
@@ -653,18 +688,6 @@ def step_kernel(actions, tables, state, scratch, out):
                 out.components[b, c] = 0.0
             continue
 
-        # SPEC §7: a move that ended inside an obstacle is not made and costs r_o = r_p (a
-        # clipped move ends on the edge, outside every obstacle: it never pays twice); then
-        # the live targets move.
-        blocked = 0
-        if tables.obstacles:
-            blocked = _block(b, p, params, s, scratch.prev)
-            s.contacts[b] += blocked
-            if blocked:
-                moved[M_CLOSEST2, b] = _closest_pair(b, agents)  # _move's is of the moves
-        if tables.motion and params[p, P_MOTION] != 0.0:
-            _move_live(b, p, params, s)
-
         # 3-4. Collision penalty and avoidance push, both from the positions after the move.
         # Pairs farther apart than D_a neither collide nor push: only when _closest found a pair
         # closer the pairs are gone through one by one.
@@ -674,7 +697,7 @@ def step_kernel(actions, tables, state, scratch, out):
             if tables.obstacles:
                 _block(b, p, params, s, scratch.prev)  # a push is no move: undone, not counted
 
-        n_paid = moved[M_PAID, b] + blocked
+        n_paid = moved[M_PAID, b]
         boundary = params[p, P_RP] * n_paid if n_paid > 0 else 0.0
 
         # 5. Detection on the final positions: draws only for live targets within R_v of some

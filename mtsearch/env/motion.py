@@ -3,6 +3,9 @@ target of an env (random walk, drift or evasive); found targets stop.
 
 Draws of a step, for each live target in increasing index order: one Box-Muller pair (two
 uniforms) for the walk's velocity noise under random_walk and evasive; none under drift.
+The walk's cost is its Box-Muller transform: four libm calls (log, sqrt, cos, sin) per target,
+~30 ns together on a 2020s x86 core; those keep the numbers of math's functions, and no
+vectorised form of them gives the same bits.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import math
 from numba import njit
 
 from mtsearch.env.obstacles import bounce
-from mtsearch.rng import normal_pair, uniform
+from mtsearch.rng import normal_pair_of, uniform
 
 MOTION_CODES = {"static": 0, "random_walk": 1, "drift": 2, "evasive": 3}
 RANDOM_WALK = 1
@@ -63,52 +66,66 @@ def _flee(x, y, ax, ay, b, evade_r2):
     return fx / d, fy / d, True
 
 
-@njit(cache=True, error_model="numpy")
-def move_targets(
-    mode, rng, motion, width, height, ax, ay, b, obstacles, radius, pos, vel, live, xy, n
-):
-    """One step of env b's n live targets (SPEC §7), after the agents' move: pos [M, 2] and
-    vel [M, 2] of the env, its live list live[:n] and their coordinates xy [2, ·] updated.
+# The moves below work on env b of the batched state (live list live[b, :n], its coordinates
+# live_xy[b], velocities vel[b, j]) by index: a view per env would cost a reference count each.
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def drift(b, n, width, height, live, live_xy, vel):
+    """One step of env b's n live targets under drift: clipped at the walls (DSSE: a target
+    stops at the edge)."""
+    for k in range(n):
+        j = live[b, k]
+        live_xy[b, 0, k] = min(max(live_xy[b, 0, k] + vel[b, j, 0], 0.0), width)
+        live_xy[b, 1, k] = min(max(live_xy[b, 1, k] + vel[b, j, 1], 0.0), height)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def walk(b, n, evasive, rng, motion, width, height, ax, ay, live, live_xy, vel):
+    """One step of env b's n live targets under random_walk (evasive False) or evasive.
 
     motion = (v_max, σ_a, R_e², v_e); ax, ay = the agents' x and y planes [N, B].
     """
     v_max, sigma, evade_r2, v_e = motion
     for k in range(n):
-        j = live[k]
-        x = pos[j, 0]
-        y = pos[j, 1]
-        vx = vel[j, 0]
-        vy = vel[j, 1]
-        if mode == DRIFT:
-            x = min(max(x + vx, 0.0), width)  # DSSE: a target stops at the edge
-            y = min(max(y + vy, 0.0), height)
-        else:
-            gx, gy = normal_pair(rng)
-            vx += sigma * gx  # v <- v + N(0, σ_a²·I)
-            vy += sigma * gy
-            v2 = vx * vx + vy * vy
-            if v2 > v_max * v_max:
-                f = v_max / math.sqrt(v2)  # ‖v‖ <= v_max
-                vx *= f
-                vy *= f
-            if mode == EVASIVE:
-                fx, fy, fleeing = _flee(x, y, ax, ay, b, evade_r2)
-                # Straight away from the nearest agent at v_e, else the walk; the move is clipped.
-                x = x + v_e * fx if fleeing else x + vx
-                y = y + v_e * fy if fleeing else y + vy
-                x = min(max(x, 0.0), width)
-                y = min(max(y, 0.0), height)
-            else:
-                x, vx = _mirror(x + vx, vx, width)  # walls reflect
-                y, vy = _mirror(y + vy, vy, height)
-        if obstacles.shape[0] > 0:
-            x, y, vx, vy = bounce(x, y, vx, vy, obstacles, radius)
-            # A rim near a wall can mirror a point past it; the edge is outside every obstacle.
+        j = live[b, k]
+        gx, gy = normal_pair_of(rng, b)
+        vx = vel[b, j, 0] + sigma * gx  # v <- v + N(0, σ_a²·I)
+        vy = vel[b, j, 1] + sigma * gy
+        v2 = vx * vx + vy * vy
+        if v2 > v_max * v_max:
+            f = v_max / math.sqrt(v2)  # ‖v‖ <= v_max
+            vx *= f
+            vy *= f
+        x = live_xy[b, 0, k]
+        y = live_xy[b, 1, k]
+        if evasive:
+            fx, fy, fleeing = _flee(x, y, ax, ay, b, evade_r2)
+            # Straight away from the nearest agent at v_e, else the walk; the move is clipped.
+            x = x + v_e * fx if fleeing else x + vx
+            y = y + v_e * fy if fleeing else y + vy
             x = min(max(x, 0.0), width)
             y = min(max(y, 0.0), height)
-        pos[j, 0] = x
-        pos[j, 1] = y
-        vel[j, 0] = vx
-        vel[j, 1] = vy
-        xy[0, k] = x
-        xy[1, k] = y
+        else:
+            x, vx = _mirror(x + vx, vx, width)  # walls reflect
+            y, vy = _mirror(y + vy, vy, height)
+        live_xy[b, 0, k] = x
+        live_xy[b, 1, k] = y
+        vel[b, j, 0] = vx
+        vel[b, j, 1] = vy
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def bounce_out(b, n, obstacles, radius, width, height, live, live_xy, vel):
+    """Env b's n live targets that ended inside an obstacle, mirrored back out (bounce); a
+    loop after the move, as no target's move depends on another's."""
+    for k in range(n):
+        j = live[b, k]
+        x, y, vx, vy = bounce(
+            live_xy[b, 0, k], live_xy[b, 1, k], vel[b, j, 0], vel[b, j, 1], obstacles, b, radius
+        )
+        # A rim near a wall can mirror a point past it; the edge is outside every obstacle.
+        live_xy[b, 0, k] = min(max(x, 0.0), width)
+        live_xy[b, 1, k] = min(max(y, 0.0), height)
+        vel[b, j, 0] = vx
+        vel[b, j, 1] = vy

@@ -79,46 +79,47 @@ def placeable(config) -> bool:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def inside(x, y, obstacles, radius2):
-    """Index of the obstacle that holds (x, y) strictly inside, -1 for none."""
-    for k in range(obstacles.shape[0]):
-        dx = x - obstacles[k, 0]
-        dy = y - obstacles[k, 1]
+def inside(x, y, obstacles, b, radius2):
+    """Index of env b's obstacle (of obstacles [B, K, 2]) that holds (x, y) strictly inside,
+    -1 for none."""
+    for k in range(obstacles.shape[1]):
+        dx = x - obstacles[b, k, 0]
+        dy = y - obstacles[b, k, 1]
         if dx * dx + dy * dy < radius2:
             return k
     return -1
 
 
 @njit(cache=True, error_model="numpy")
-def keep_out(rng, redraw, obstacles, radius, width, height, targets):
-    """Targets outside every obstacle (SPEC §7): a uniform layout redraws a target inside one
-    (x then y, until outside), any other layout puts it on the rim, along the ray from the
+def keep_out(rng, redraw, obstacles, b, radius, width, height, targets):
+    """Targets outside env b's obstacles (SPEC §7): a uniform layout redraws a target inside
+    one (x then y, until outside), any other layout puts it on the rim, along the ray from the
     centre, so the fixed and jittered layouts stay where they were drawn."""
     r2 = radius * radius
     for j in range(targets.shape[0]):
-        k = inside(targets[j, 0], targets[j, 1], obstacles, r2)
+        k = inside(targets[j, 0], targets[j, 1], obstacles, b, r2)
         while k >= 0 and redraw:
             targets[j, 0] = uniform(rng) * width
             targets[j, 1] = uniform(rng) * height
-            k = inside(targets[j, 0], targets[j, 1], obstacles, r2)
+            k = inside(targets[j, 0], targets[j, 1], obstacles, b, r2)
         if k >= 0:
-            dx = targets[j, 0] - obstacles[k, 0]
-            dy = targets[j, 1] - obstacles[k, 1]
+            dx = targets[j, 0] - obstacles[b, k, 0]
+            dy = targets[j, 1] - obstacles[b, k, 1]
             d = math.sqrt(dx * dx + dy * dy)
             ux, uy = (dx / d, dy / d) if d > 0.0 else (1.0, 0.0)
-            targets[j, 0] = obstacles[k, 0] + radius * OUTSIDE * ux
-            targets[j, 1] = obstacles[k, 1] + radius * OUTSIDE * uy
+            targets[j, 0] = obstacles[b, k, 0] + radius * OUTSIDE * ux
+            targets[j, 1] = obstacles[b, k, 1] + radius * OUTSIDE * uy
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def bounce(x, y, vx, vy, obstacles, radius):
-    """A moving target that ended inside an obstacle, mirrored back out across the rim along
-    the ray from the centre, its velocity's normal component flipped (SPEC §7)."""
-    k = inside(x, y, obstacles, radius * radius)
+def bounce(x, y, vx, vy, obstacles, b, radius):
+    """A moving target of env b that ended inside an obstacle, mirrored back out across the
+    rim along the ray from the centre, its velocity's normal component flipped (SPEC §7)."""
+    k = inside(x, y, obstacles, b, radius * radius)
     if k < 0:
         return x, y, vx, vy
-    dx = x - obstacles[k, 0]
-    dy = y - obstacles[k, 1]
+    dx = x - obstacles[b, k, 0]
+    dy = y - obstacles[b, k, 1]
     d = math.sqrt(dx * dx + dy * dy)
     if d == 0.0:
         return x, y, vx, vy
@@ -127,24 +128,24 @@ def bounce(x, y, vx, vy, obstacles, radius):
     out = (2.0 * radius - d) * OUTSIDE
     vn = vx * nx + vy * ny
     return (
-        obstacles[k, 0] + out * nx,
-        obstacles[k, 1] + out * ny,
+        obstacles[b, k, 0] + out * nx,
+        obstacles[b, k, 1] + out * ny,
         vx - 2.0 * vn * nx,
         vy - 2.0 * vn * ny,
     )
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def sense(x, y, c, s, obstacles, radius, inv_rv):
-    """The obstacle sensor of SPEC §7: distance from (x, y) to the nearest obstacle's surface
-    over R_v, clipped to [0, 1], and the bearing to its centre relative to the heading
+def sense(x, y, c, s, obstacles, b, radius, inv_rv):
+    """The obstacle sensor of SPEC §7 in env b: distance from (x, y) to the nearest obstacle's
+    surface over R_v, clipped to [0, 1], and the bearing to its centre relative to the heading
     (cos φ, sin φ) as (cos, sin)."""
     best = math.inf
     bx = 0.0
     by = 0.0
-    for k in range(obstacles.shape[0]):
-        dx = obstacles[k, 0] - x
-        dy = obstacles[k, 1] - y
+    for k in range(obstacles.shape[1]):
+        dx = obstacles[b, k, 0] - x
+        dy = obstacles[b, k, 1] - y
         d2 = dx * dx + dy * dy
         if d2 < best:
             best = d2
