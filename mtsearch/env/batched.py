@@ -229,12 +229,14 @@ class BatchedSearchEnv:
             target_vel=np.zeros((n_batch, m, 2)),
             obstacles=np.zeros((n_batch, self.n_obstacles, 2)),
             contacts=np.zeros(n_batch, dtype=np.int64),
+            obstacle_xy=np.zeros((2, self.n_obstacles, n_batch)),
         )
         self._scratch = Scratch(
             push=np.zeros((n_batch, n, 2)),
             yawed=np.zeros((3, n, n_batch)),
             moved=np.zeros((K.N_MOVED, n_batch)),
             prev=np.zeros((K.N_PLANES, n, n_batch)),
+            nearest=np.zeros((3, n_batch)),
         )
         self._obs_shape = (n_batch, n, K.observation_dim(n, self.n_obstacles))
         self._all = np.ones(n_batch, dtype=np.bool_)
@@ -371,7 +373,7 @@ class BatchedSearchEnv:
 
     def record(self, envs: slice = slice(None)) -> EnvState:
         """A copy of the state record of these envs (batch axes cut to them)."""
-        cut = {"agents": (slice(None), slice(None), envs)}
+        cut = {name: (slice(None), slice(None), envs) for name in ("agents", "obstacle_xy")}
         return EnvState(
             **{
                 name: np.array(v[cut.get(name, envs)])

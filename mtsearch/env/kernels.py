@@ -31,7 +31,7 @@ from numba import njit, prange, uint64
 
 from mtsearch.env.generator import episode_targets
 from mtsearch.env.motion import DRIFT, EVASIVE, bounce_out, drift, drift_velocities, walk
-from mtsearch.env.obstacles import inside, keep_out, place_episode, sense
+from mtsearch.env.obstacles import inside, keep_out, place_episode
 from mtsearch.env.types import EnvState, EnvTables, Scratch, StepOut
 from mtsearch.rng import uniform
 
@@ -111,13 +111,30 @@ E_INV_H = 4
 E_INV_ODOR = 5
 E_ONCE = 6
 E_REFLECT = 7
-ENV_COLUMNS = (P_WIDTH, P_HEIGHT, P_SPEED, P_INV_W, P_INV_H, P_INV_ODOR, P_ONCE, P_REFLECT)
+E_OBST_R = 8  # SPEC §7's obstacle rows, for its batch-wide passes
+E_OBST_R2 = 9
+E_INV_RV = 10
+ENV_COLUMNS = (
+    P_WIDTH,
+    P_HEIGHT,
+    P_SPEED,
+    P_INV_W,
+    P_INV_H,
+    P_INV_ODOR,
+    P_ONCE,
+    P_REFLECT,
+    P_OBST_R,
+    P_OBST_R2,
+    P_INV_RV,
+)
 N_ENV_ROWS = len(ENV_COLUMNS)
 
 # Rows of the move loop's per-env results moved[N_MOVED, B].
 M_PAID = 0  # moves that pay r_p
 M_CLOSEST2 = 1
-N_MOVED = 2
+M_INSIDE = 2  # SPEC §7: 1.0 while the agent at hand ended inside an obstacle
+M_BLOCKED = 3  # SPEC §7: moves into an obstacle undone
+N_MOVED = 4
 
 # Live lists are padded to a multiple of this many slots with copies of their last target, so
 # the vectorized scan loop runs even for a handful of targets; one vector of four doubles, as
@@ -295,9 +312,8 @@ def reset_kernel(env, mask):
             s.target_pos[b],
         )
         if tables.obstacles:
-            keep_out(
-                s.rng[b], drew_uniform, s.obstacles, b, radius, width, height, s.target_pos[b]
-            )
+            _obstacle_planes(b, s)
+            keep_out(s.rng[b], drew_uniform, s.obstacles, b, radius, width, height, s.target_pos[b])
         if tables.motion:
             s.target_vel[b] = 0.0  # SPEC §7: walks start at rest
             if int(params[p, P_MOTION]) == DRIFT:
@@ -319,6 +335,14 @@ def reset_kernel(env, mask):
         _odor(b, p, params, s)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _obstacle_planes(b, state):
+    """Env b's obstacle centres into obstacle_xy, batch innermost for the passes over envs."""
+    for q in range(state.obstacles.shape[1]):
+        state.obstacle_xy[0, q, b] = state.obstacles[b, q, 0]
+        state.obstacle_xy[1, q, b] = state.obstacles[b, q, 1]
+
+
 @njit(cache=True, error_model="numpy")
 def refresh_kernel(env):
     """Headings' cos/sin, live lists and odor of all envs from the state (after set_state)."""
@@ -330,6 +354,7 @@ def refresh_kernel(env):
         for i in range(n_agents):
             agents[A_COS, i, b] = math.cos(agents[A_PHI, i, b])
             agents[A_SIN, i, b] = math.sin(agents[A_PHI, i, b])
+        _obstacle_planes(b, s)
         _relist(b, s)
         _scan(b, p, tables.params, s)
         _odor(b, p, tables.params, s)
@@ -378,21 +403,36 @@ def observe_kernel(tables, state, obs, sensor_out, odor_out):
 
 
 @njit(cache=True, error_model="numpy")
-def observe_obstacles(tables, state, obs):
-    """The obstacle sensor of SPEC §7 into the last 3 columns of every agent's observation."""
-    agents, obstacles = state.agents, state.obstacles
+def observe_obstacles(tables, state, scratch, obs):
+    """The obstacle sensor of SPEC §7 into the last 3 columns of every agent's observation:
+    distance from the agent to the nearest obstacle's surface over R_v, clipped to [0, 1],
+    and the bearing to its centre relative to the heading as (cos, sin). Envs innermost, so
+    the search for the nearest vectorizes; the first of equally near obstacles counts."""
+    envp, agents, centres = tables.envp, state.agents, state.obstacle_xy
+    near = scratch.nearest
     col = obs.shape[2] - 3
-    for b in range(obs.shape[0]):
-        p = tables.pidx[b]
-        radius = tables.params[p, P_OBST_R]
-        inv_rv = tables.params[p, P_INV_RV]
-        for i in range(agents.shape[1]):
-            x, y = agents[A_X, i, b], agents[A_Y, i, b]
+    n_batch = agents.shape[2]
+    for i in range(agents.shape[1]):
+        for b in range(n_batch):
+            near[0, b] = math.inf
+            near[1, b] = 0.0
+            near[2, b] = 0.0
+        for q in range(centres.shape[1]):
+            for b in range(n_batch):
+                dx = centres[0, q, b] - agents[A_X, i, b]
+                dy = centres[1, q, b] - agents[A_Y, i, b]
+                d2 = dx * dx + dy * dy
+                closer = d2 < near[0, b]
+                near[0, b] = d2 if closer else near[0, b]
+                near[1, b] = dx if closer else near[1, b]
+                near[2, b] = dy if closer else near[2, b]
+        for b in range(n_batch):
+            d = math.sqrt(near[0, b])
             c, s = agents[A_COS, i, b], agents[A_SIN, i, b]
-            near, cos_b, sin_b = sense(x, y, c, s, obstacles, b, radius, inv_rv)
-            obs[b, i, col] = near
-            obs[b, i, col + 1] = cos_b
-            obs[b, i, col + 2] = sin_b
+            bx, by = near[1, b], near[2, b]
+            obs[b, i, col] = min(max((d - envp[E_OBST_R, b]) * envp[E_INV_RV, b], 0.0), 1.0)
+            obs[b, i, col + 1] = (bx * c + by * s) / d if d != 0.0 else 1.0
+            obs[b, i, col + 2] = (by * c - bx * s) / d if d != 0.0 else 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -401,7 +441,7 @@ def observe_into(env, obs):
     s = env.state
     observe_kernel(env.tables, s, obs, s.sensor, s.odor)
     if env.tables.obstacles:
-        observe_obstacles(env.tables, s, obs)
+        observe_obstacles(env.tables, s, env.scratch, obs)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -546,19 +586,42 @@ def _block(b, p, params, state, prev):
 
 @njit(cache=True, error_model="numpy")
 def _block_all(tables, state, scratch):
-    """_block for every env not done, after the move: a blocked move is not made and costs
-    r_o = r_p (moved[M_PAID]; a clipped move ends on the edge, outside every obstacle: it
-    never pays twice), and counts as an obstacle contact."""
-    params, pidx, moved = tables.params, tables.pidx, scratch.moved
-    s = state
-    for b in range(s.done.shape[0]):
-        if s.done[b]:
-            continue
-        blocked = _unblock(b, pidx[b], params, s, scratch.prev)
-        if blocked:
-            s.contacts[b] += blocked
+    """_unblock of every env not done, after the move, envs innermost so that the tests
+    vectorize: a blocked move is not made and costs r_o = r_p (moved[M_PAID]; a clipped move
+    ends on the edge, outside every obstacle: it never pays twice), and counts as an
+    obstacle contact."""
+    envp, agents, centres, prev, moved = (
+        tables.envp,
+        state.agents,
+        state.obstacle_xy,
+        scratch.prev,
+        scratch.moved,
+    )
+    done, contacts = state.done, state.contacts
+    n_batch = agents.shape[2]
+    for b in range(n_batch):
+        moved[M_BLOCKED, b] = 0.0
+    for i in range(agents.shape[1]):
+        for b in range(n_batch):
+            moved[M_INSIDE, b] = 0.0
+        for q in range(centres.shape[1]):
+            for b in range(n_batch):
+                dx = agents[A_X, i, b] - centres[0, q, b]
+                dy = agents[A_Y, i, b] - centres[1, q, b]
+                hit = dx * dx + dy * dy < envp[E_OBST_R2, b]
+                moved[M_INSIDE, b] = 1.0 if hit else moved[M_INSIDE, b]
+        for b in range(n_batch):
+            undo = moved[M_INSIDE, b] != 0.0 and not done[b]
+            agents[A_X, i, b] = prev[A_X, i, b] if undo else agents[A_X, i, b]
+            agents[A_Y, i, b] = prev[A_Y, i, b] if undo else agents[A_Y, i, b]
+            agents[A_CONTACT, i, b] = prev[A_CONTACT, i, b] if undo else agents[A_CONTACT, i, b]
+            moved[M_BLOCKED, b] += 1.0 if undo else 0.0
+    for b in range(n_batch):
+        blocked = moved[M_BLOCKED, b]
+        if blocked != 0.0:
+            contacts[b] += int(blocked)
             moved[M_PAID, b] += blocked
-            moved[M_CLOSEST2, b] = _closest_pair(b, s.agents)  # _move's is of the moves
+            moved[M_CLOSEST2, b] = _closest_pair(b, agents)  # _move's is of the moves
 
 
 @njit(cache=True, error_model="numpy")
@@ -778,7 +841,7 @@ def step_kernel(actions, tables, state, scratch, out):
     # One pass writes the fresh outputs of every env, finished or not.
     observe_kernel(tables, state, out.obs, out.sensor, out.odor)
     if tables.obstacles:
-        observe_obstacles(tables, state, out.obs)
+        observe_obstacles(tables, state, scratch, out.obs)
 
 
 @njit(cache=True, error_model="numpy")
@@ -829,8 +892,15 @@ def _step_chunk(env, actions, out, lo, hi):
         s.target_vel[lo:hi],
         s.obstacles[lo:hi],
         s.contacts[lo:hi],
+        s.obstacle_xy[:, :, lo:hi],
     )
-    scratch = Scratch(w.push[lo:hi], w.yawed[:, :, lo:hi], w.moved[:, lo:hi], w.prev[:, :, lo:hi])
+    scratch = Scratch(
+        w.push[lo:hi],
+        w.yawed[:, :, lo:hi],
+        w.moved[:, lo:hi],
+        w.prev[:, :, lo:hi],
+        w.nearest[:, lo:hi],
+    )
     part = StepOut(
         out.reward[lo:hi],
         out.components[lo:hi],

@@ -1,5 +1,5 @@
 """SPEC §7's circular obstacles: their placement each episode, the test of a point inside one,
-targets kept out of them, and the agents' obstacle sensor.
+and targets kept out of them (the agents' obstacle sensor is kernels.observe_obstacles).
 
 Inside means strictly closer than R_O to a centre: a point on a rim is outside, so a point on
 an area's edge never lies inside an obstacle (centres are at least R_O from the walls).
@@ -133,26 +133,3 @@ def bounce(x, y, vx, vy, obstacles, b, radius):
         vx - 2.0 * vn * nx,
         vy - 2.0 * vn * ny,
     )
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def sense(x, y, c, s, obstacles, b, radius, inv_rv):
-    """The obstacle sensor of SPEC §7 in env b: distance from (x, y) to the nearest obstacle's
-    surface over R_v, clipped to [0, 1], and the bearing to its centre relative to the heading
-    (cos φ, sin φ) as (cos, sin)."""
-    best = math.inf
-    bx = 0.0
-    by = 0.0
-    for k in range(obstacles.shape[1]):
-        dx = obstacles[b, k, 0] - x
-        dy = obstacles[b, k, 1] - y
-        d2 = dx * dx + dy * dy
-        if d2 < best:
-            best = d2
-            bx = dx
-            by = dy
-    d = math.sqrt(best)
-    near = min(max((d - radius) * inv_rv, 0.0), 1.0)
-    if d == 0.0:
-        return near, 1.0, 0.0
-    return near, (bx * c + by * s) / d, (by * c - bx * s) / d

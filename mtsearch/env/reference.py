@@ -438,7 +438,7 @@ class ReferenceEnv:
 
     def record(self) -> EnvState:
         """This env's state as the kernels' record (B = 1), from its own lists; the caches the
-        kernels derive (DERIVED_FIELDS: live lists, ring bits) are None."""
+        kernels derive (DERIVED_FIELDS: live lists, ring bits, obstacle planes) are None."""
         agents = np.zeros((K.N_PLANES, self.cfg.n_agents, 1))
         planes = {
             K.A_X: [p[0] for p in self.pos],
@@ -469,6 +469,7 @@ class ReferenceEnv:
             target_vel=np.array([self.vel], dtype=np.float64).reshape(1, -1, 2),
             obstacles=np.array([self.obstacles], dtype=np.float64).reshape(1, -1, 2),
             contacts=np.array([self.contacts], dtype=np.int64),
+            obstacle_xy=None,
         )
 
     def observe(self) -> np.ndarray:

@@ -58,10 +58,12 @@ class EnvState(NamedTuple):
     target_vel: np.ndarray  # [B, M, 2] velocity of each moving target (SPEC §7)
     obstacles: np.ndarray  # [B, K, 2] obstacle centres (SPEC §7), K = n_obstacles
     contacts: np.ndarray  # [B] int64 obstacle contacts (blocked moves) of the episode
+    obstacle_xy: np.ndarray  # [2, K, B] the obstacle centres' x and y, batch innermost
 
 
 # EnvState's fields that are an episode's state, and the caches the kernels derive from them
-# (live lists, ring bits of the last scan): an oracle of the episode needs the first only.
+# (live lists, ring bits of the last scan, obstacle planes): an oracle of the episode needs
+# the first only.
 EPISODE_FIELDS = (
     "agents",
     "target_pos",
@@ -78,7 +80,7 @@ EPISODE_FIELDS = (
     "obstacles",
     "contacts",
 )
-DERIVED_FIELDS = ("live", "live_xy", "n_live", "rings")
+DERIVED_FIELDS = ("live", "live_xy", "n_live", "rings", "obstacle_xy")
 
 
 class Scratch(NamedTuple):
@@ -88,6 +90,7 @@ class Scratch(NamedTuple):
     yawed: np.ndarray  # [3, N, B] each agent's (Δφ, cos Δφ, sin Δφ)
     moved: np.ndarray  # [N_MOVED, B] rows M_*
     prev: np.ndarray  # [N_PLANES, N, B] planes A_X, A_Y, A_CONTACT before the step (SPEC §7)
+    nearest: np.ndarray  # [3, B] one agent's nearest obstacle: squared distance, dx, dy
 
 
 class StepOut(NamedTuple):
