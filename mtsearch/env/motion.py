@@ -3,9 +3,9 @@ target of an env (random walk, drift or evasive); found targets stop.
 
 Draws of a step, for each live target in increasing index order: one Box-Muller pair (two
 uniforms) for the walk's velocity noise under random_walk and evasive; none under drift.
-The walk's cost is its Box-Muller transform: four libm calls (log, sqrt, cos, sin) per target,
-~30 ns together on a 2020s x86 core; those keep the numbers of math's functions, and no
-vectorised form of them gives the same bits.
+The walk's cost is its Box-Muller transform: four libm calls (log, sqrt, cos, sin) per
+target, ~30 ns together on this project's AMD EPYC; they are scalar because no vectorised
+form of them gives libm's bits.
 """
 
 from __future__ import annotations
