@@ -206,11 +206,14 @@ def summarize_runs(
     ((n_targets, omega1),) = envs
     per_run = [episode_values(getattr(r, PROTOCOLS[protocol]), n_targets, omega1) for r in results]
     _check_boot(n_boot, level)
-    strata = [np.column_stack([v[name] for name in METRICS]) for v in per_run]
+    # SPEC §7's metrics where every run records them, so the paper's task's summaries keep
+    # exactly their keys.
+    names = METRICS + tuple(m for m in BEYOND_METRICS.values() if all(m in v for v in per_run))
+    strata = [np.column_stack([v[name] for name in names]) for v in per_run]
     replicates = _stratified_means(strata, n_boot, np.random.default_rng(seed))
     pooled = np.concatenate(strata)
     out: dict[str, dict[str, Any]] = {}
-    for j, name in enumerate(METRICS):
+    for j, name in enumerate(names):
         per_seed = [_nanmean(s[:, j]) for s in strata]
         lo, hi = _percentiles(replicates[:, j], level)
         _, lo_s, hi_s = bootstrap_ci(

@@ -21,11 +21,12 @@ from mtsearch.validation import check_choice, check_int
 SECTIONS = ("5.2.1", "5.2.2", "5.2.3", "5.3", "5.4")
 SENSITIVITY = "sensitivity"  # issue 6: Table 3 under alternative readings; grid in sensitivity.py
 READINGS_SECTION = "readings"  # SPEC §2.1's readings S1-S6 of Table 3; grid in readings_study.py
+BEYOND = "beyond"  # SPEC §7: moving targets and obstacles; grid in beyond.py
 # §3 (the model) and §4 (the algorithm) report no results to judge: their notebooks illustrate
 # the equations and store no runs.
 MODEL_SECTIONS = ("3", "4")
 # `reproduce --section` besides "all"
-RUNNABLE = (*MODEL_SECTIONS, *SECTIONS, SENSITIVITY, READINGS_SECTION)
+RUNNABLE = (*MODEL_SECTIONS, *SECTIONS, SENSITIVITY, READINGS_SECTION, BEYOND)
 PROFILES = ("paper", "quick")
 REINFORCE = "reinforce-ap"
 OMEGA2_VALUES = (0.80, 0.85, 0.90, 0.95, 1.00)
@@ -39,6 +40,7 @@ NOTEBOOKS = {
     "5.4": "05_4_baselines.ipynb",
     SENSITIVITY: "05_sensitivity.ipynb",
     READINGS_SECTION: "05_readings.ipynb",
+    BEYOND: "06_beyond.ipynb",
 }
 MODEL_NOTEBOOKS = {"3": "03_model.ipynb", "4": "04_algorithm.ipynb"}
 

@@ -86,7 +86,7 @@ def plot_curves(
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.suptitle(title)
-    _caption(fig, _curves_caption(groups, references))
+    add_caption(fig, _curves_caption(groups, references))
     return save_figure(fig, path)
 
 
@@ -116,7 +116,7 @@ def _curves_caption(
     return text
 
 
-def _caption(fig, text: str, handles: Sequence[Line2D] = ()) -> None:
+def add_caption(fig, text: str, handles: Sequence[Line2D] = ()) -> None:
     """What the lines, bands or error bars are, as a caption under the panels (with a legend of
     every panel above it, if given), so the figure reads without the code."""
     width, height = fig.get_size_inches()
@@ -167,7 +167,7 @@ def plot_histograms(
         ax.grid(alpha=0.3, axis="y")
     axes[0][0].legend(title="agents", fontsize=8, title_fontsize=8)
     fig.suptitle(title)
-    _caption(
+    add_caption(
         fig,
         "Bar: mean over the pooled paper-protocol episodes (the ε = 0 checkpoint episodes of "
         f"each of {_seeds(cells)}); error bar: 95 % bootstrap CI over the seeds' means.",
@@ -246,7 +246,7 @@ def plot_snapshots(
     for ax in flat[len(panels) :]:
         ax.axis("off")
     fig.suptitle(title)
-    _caption(fig, STATE_CAPTION, _state_handles(np.asarray(traj["positions"]).shape[1]))
+    add_caption(fig, STATE_CAPTION, _state_handles(np.asarray(traj["positions"]).shape[1]))
     return save_figure(fig, path)
 
 
@@ -261,7 +261,7 @@ def episode_gif(traj: dict, path: Path, width=100.0, height=100.0, frames: int =
         _draw_state(ax, traj, int(step), width, height)
 
     draw(0)  # lays the caption out around a drawn panel; the frames keep its place
-    _caption(fig, STATE_CAPTION, _state_handles(np.asarray(traj["positions"]).shape[1]))
+    add_caption(fig, STATE_CAPTION, _state_handles(np.asarray(traj["positions"]).shape[1]))
 
     anim = animation.FuncAnimation(fig, draw, frames=steps)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -270,7 +270,9 @@ def episode_gif(traj: dict, path: Path, width=100.0, height=100.0, frames: int =
     return path
 
 
-def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path:
+def plot_algorithm_trajectories(
+    cells: Sequence[CellResult], path: Path, title: str | None = None
+) -> Path:
     """Fig. 16: each algorithm's best run, its whole greedy episode above its training curve."""
     fig, axes = plt.subplots(2, len(cells), figsize=(3.0 * len(cells), 7.0), squeeze=False)
     for j, c in enumerate(cells):
@@ -279,8 +281,8 @@ def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path
         traj = best.trajectory
         _draw_state(axes[0][j], traj, len(np.asarray(traj["positions"])) - 1, env.width, env.height)
         share = conciseness.invalid_share(traj, env)
-        title = f"{c.cell.where['algo']} (seed {best.spec.seed}, invalid {share:.2f})"
-        axes[0][j].set_title(title, fontsize=9)
+        name = c.cell.where.get("row", c.cell.where["algo"])  # a study's row: algo and reading
+        axes[0][j].set_title(f"{name} (seed {best.spec.seed}, invalid {share:.2f})", fontsize=9)
         curve = np.asarray(best.curves.get("targets_found", []), dtype=np.float64)
         if curve.size:
             smoothed = moving_average(curve, _window(curve.size))
@@ -288,7 +290,7 @@ def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path
         axes[1][j].set_xlabel("training episode", fontsize=8)
         axes[1][j].set_ylabel("targets found per episode", fontsize=8)
         axes[1][j].tick_params(labelsize=7)
-    fig.suptitle(f"fig16: best run per algorithm (invalid = {conciseness.METRIC})")
+    fig.suptitle(title or f"fig16: best run per algorithm (invalid = {conciseness.METRIC})")
     n_agents = max(np.asarray(c.best_run().trajectory["positions"]).shape[1] for c in cells)
     text = (
         "Top: the best run's whole greedy episode (each agent's path, dot: its last position; "
@@ -296,7 +298,7 @@ def plot_algorithm_trajectories(cells: Sequence[CellResult], path: Path) -> Path
         "ground unsensed before. Bottom: its training curve, trailing moving average over 1/50 "
         "of its episodes."
     )
-    _caption(fig, text, _state_handles(n_agents))
+    add_caption(fig, text, _state_handles(n_agents))
     return save_figure(fig, path)
 
 
