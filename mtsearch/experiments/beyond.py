@@ -27,6 +27,7 @@ from mtsearch.experiments.grids import (
     Profile,
     find_cell,
     get_profile,
+    of_algos,
     section_cells,
     unique_specs,
 )
@@ -176,6 +177,30 @@ def planned_specs(profile: Profile, seeds: int | None = None) -> list[RunSpec]:
     return unique_specs(s for c in beyond_cells(profile, seeds) for s in c.specs)
 
 
+def train_beyond(
+    profile: Profile,
+    store: RunStore,
+    workers: int = 1,
+    scheduler: str | None = None,
+    device: str = "cpu",
+    progress: Callable[[int], None] | None = None,
+    seeds: int | None = None,
+    trainer: Trainer = train_population,
+    algos: Sequence[str] | None = None,
+) -> list[RunSpec]:
+    """Train the study's missing runs (of `algos` only, if given), one call per number of
+    obstacles; returns those trained.
+
+    The algorithms' population keys leave N_O out, but one batched env needs a single N_O
+    (its observation size), so runs that differ in it must never share a population."""
+    specs = of_algos(planned_specs(profile, seeds), algos)
+    trained = []
+    for n_o in sorted({s.env.n_obstacles for s in specs}):
+        group = [s for s in specs if s.env.n_obstacles == n_o]
+        trained += run_specs(group, store, workers, scheduler, device, progress, trainer)
+    return trained
+
+
 # --- the section's outputs -------------------------------------------------------------
 
 
@@ -243,15 +268,19 @@ def run_beyond(
     progress: Callable[[int], None] | None = None,
     trainer: Trainer = train_population,
     figures: bool = True,
+    algos: Sequence[str] | None = None,
 ) -> BeyondResult:
-    """Train what the store lacks, then write beyond/metrics.json and its figures."""
+    """Train what the store lacks, then write beyond/metrics.json and its figures.
+
+    With `algos`, only those algorithms' runs are trained; a cell whose runs are not all
+    stored is left out (listed in `not_run`), and so are the findings that need it."""
     from mtsearch.experiments.section import default_results_dir, write_json
 
     prof = get_profile(profile)
     results_dir = Path(results_dir) if results_dir is not None else default_results_dir(profile)
     store = RunStore(results_dir / "runs")
     start = time.perf_counter()
-    run_specs(planned_specs(prof, seeds), store, workers, scheduler, device, progress, trainer)
+    train_beyond(prof, store, workers, scheduler, device, progress, seeds, trainer, algos)
     train_s = time.perf_counter() - start
     cells, not_run = stored_cells(prof, store, seeds)
     res = BeyondResult(
