@@ -15,6 +15,9 @@ from mtsearch.experiments.bands import (
     REPRODUCED,
     load_deviations,
 )
+from mtsearch.experiments.beyond import load_beyond
+from mtsearch.experiments.beyond_report import TITLE as BEYOND_TITLE
+from mtsearch.experiments.beyond_report import beyond_markdown
 from mtsearch.experiments.grids import MODEL_NOTEBOOKS, RUNNABLE, SECTIONS, get_profile
 from mtsearch.experiments.readings_study import load_readings, readings_summary
 from mtsearch.experiments.readings_study import report_markdown as readings_report
@@ -331,6 +334,8 @@ def build_report(
     lines.append(readings_report(study, Path(results_dir)))
     lines += ["## Sensitivity to the readings of SPEC §1–3 (Table 3)", ""]
     lines.append(sensitivity_markdown(sens))
+    lines += [f"## {BEYOND_TITLE}", ""]
+    lines.append(beyond_markdown(load_beyond(results_dir, profile), profile))
     lines += ["## Recorded deviations", ""]
     lines += deviations_markdown(deviations, reasons, paper)
     if timings:

@@ -18,7 +18,7 @@ from typing import Any, TextIO
 from jupyter_client import AsyncKernelManager
 
 from mtsearch.checkout import REPO_ROOT
-from mtsearch.experiments import readings_study, sensitivity
+from mtsearch.experiments import beyond, readings_study, sensitivity
 from mtsearch.experiments.executor import (
     TrainingProgress,
     check_scheduler,
@@ -26,6 +26,7 @@ from mtsearch.experiments.executor import (
     scheduler_address,
 )
 from mtsearch.experiments.grids import (
+    BEYOND,
     MODEL_NOTEBOOKS,
     MODEL_SECTIONS,
     NOTEBOOKS,
@@ -49,6 +50,8 @@ from mtsearch.runs import RunStore
 NOTEBOOK_DIR = REPO_ROOT / "notebooks"
 # The two-stage studies of Table 3 under other readings, by section id.
 STUDIES = {SENSITIVITY: sensitivity.STUDY, READINGS_SECTION: readings_study.STUDY}
+# The sections whose notebooks take --algos (the studies' stages need all their runs).
+TRAINS_ALGOS = (*SECTIONS, BEYOND)
 
 
 def _positive_int(text: str) -> int:
@@ -104,7 +107,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=(*RUNNABLE, "all"),
         default="all",
         help="one paper section (3 and 4: their notebooks only), sensitivity (Table 3 under "
-        "other SPEC readings), or all",
+        "other SPEC readings), readings, beyond (SPEC §7: moving targets, obstacles), or all",
     )
     parser.add_argument(
         "--workers", type=_positive_int, default=os.cpu_count() or 1, help="local processes"
@@ -283,6 +286,9 @@ def main(args: argparse.Namespace) -> int:
         if sec in sections:
             more = sensitivity.planned_specs(profile, store, args.seeds, study)
             planned = unique_specs([*planned, *more])
+    if BEYOND in sections:
+        more = of_algos(beyond.planned_specs(profile, args.seeds), args.algos)
+        planned = unique_specs([*planned, *more])
     missing = [s for s in planned if not store.has(s)]
     counted = {s.key for s in missing}
     total = sum(int(s.algo_config.get("episodes", 1)) for s in missing)
@@ -332,6 +338,18 @@ def main(args: argparse.Namespace) -> int:
                     study=STUDIES[sec],
                 )
                 specs = sensitivity.planned_specs(profile, store, args.seeds, STUDIES[sec])
+            elif sec == BEYOND:
+                trained = beyond.train_beyond(
+                    profile,
+                    store,
+                    args.workers,
+                    args.scheduler,
+                    args.device,
+                    clock.progress,
+                    args.seeds,
+                    algos=args.algos,
+                )
+                specs = beyond.planned_specs(profile, args.seeds)
             else:
                 specs = unique_specs(
                     s for c in section_cells(sec, profile, args.seeds) for s in c.specs
@@ -377,7 +395,7 @@ def main(args: argparse.Namespace) -> int:
                     "results_dir": repo_relative(results_dir, NOTEBOOK_DIR),
                     "seeds": args.seeds,
                     "workers": args.workers,
-                    **({"algos": list(args.algos)} if args.algos and sec in SECTIONS else {}),
+                    **({"algos": list(args.algos)} if args.algos and sec in TRAINS_ALGOS else {}),
                 },
             )
             notebook_s = time.perf_counter() - t2
