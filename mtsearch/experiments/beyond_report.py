@@ -192,8 +192,9 @@ def cycle_sentence(data: Mapping[str, Any]) -> str:
             f"{close['condition']}, Δ rate_tgt {_ci(close['rate_tgt'])}, Δ succ "
             f"{_ci(close['succ'])}"
         )
-    if len(pairs) < n_all:
-        text += f"; {n_all - len(pairs)} pairs are not run yet"
+    left = n_all - len(pairs)
+    if left:
+        text += f"; {left} {'pair is' if left == 1 else 'pairs are'} not run yet"
     return text + "."
 
 

@@ -208,6 +208,18 @@ def test_summarize_runs_pools_episodes_and_keeps_per_seed_values():
     assert math.isnan(summarize_runs(runs, "train", n_boot=50)["avg_time_ms"]["mean"])
 
 
+def test_summarize_runs_carries_spec7_metrics_only_where_every_run_records_them():
+    runs = [fake_run(0.0), fake_run(40.0)]
+    assert "avg_contacts" not in summarize_runs(runs, "paper", n_boot=50)
+    for k, r in enumerate(runs):
+        r.checkpoints = {**r.checkpoints, "obstacle_contacts": np.array([0.0, 1.0, 2.0, 3.0]) + k}
+    out = summarize_runs(runs, "paper", n_boot=50)
+    assert out["avg_contacts"]["per_seed"] == pytest.approx([1.5, 2.5])
+    assert out["avg_contacts"]["mean"] == pytest.approx(2.0)
+    runs[1].checkpoints.pop("obstacle_contacts")
+    assert "avg_contacts" not in summarize_runs(runs, "paper", n_boot=50)
+
+
 def test_summarize_runs_rejects_mixed_configs_and_bad_protocol():
     with pytest.raises(ValueError, match="disagree"):
         summarize_runs([fake_run(0.0), fake_run(0.0, n_targets=4)])
