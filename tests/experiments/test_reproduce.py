@@ -164,3 +164,20 @@ def test_reproduce_section_3_runs_its_notebook_only(tmp_path):
     assert "[notebooks/03_model.ipynb](notebooks/03_model.ipynb)" in report
     assert "[odor_avoidance](03_model/figures/odor_avoidance.png)" in report
     assert "not executed yet (`make reproduce SECTION=4`)" in report
+
+
+@pytest.mark.slow
+def test_reproduce_section_beyond_trains_its_grid_and_reports_it(tmp_path):
+    refs = ["--algos", "random,sweep-cover,sweep-cycle"]  # the references only: seconds
+    cmd = [sys.executable, "-m", "mtsearch", "reproduce", "--profile", "quick", "--section"]
+    cmd += ["beyond", "--seeds", "1", "--workers", "1", "--results-dir", str(tmp_path), *refs]
+    done = subprocess.run(cmd, cwd=REPO_ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "24 runs to train" in done.stdout  # 8 conditions x 3 references x 1 seed
+    data = json.loads((tmp_path / "beyond" / "metrics.json").read_text())
+    assert len(data["cells"]) == 24 and len(data["not_run"]) == 32
+    assert (tmp_path / "notebooks" / "06_beyond.ipynb").exists()
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "## Beyond the paper: moving targets and obstacles" in report
+    assert "32 of 56 cells not trained yet" in report
+    assert json.loads((tmp_path / "timings.json").read_text())["beyond"]["runs_trained"] == 24
