@@ -107,7 +107,7 @@ class RunSpec:
         return f"{self.algo}-{self.key}"
 
     def to_dict(self) -> dict[str, Any]:
-        stored_before = config_class(self.algo).STORED_BEFORE
+        stored_before = getattr(config_class(self.algo), "STORED_BEFORE", {})
         return {
             "algo": self.algo,
             "env": self.env.to_dict(),
@@ -122,7 +122,7 @@ class RunSpec:
             raise ValueError(
                 f"RunSpec.from_dict: got {keys}; allowed exactly algo, env, algo_config, seed"
             )
-        stored_before = config_class(data["algo"]).STORED_BEFORE
+        stored_before = getattr(config_class(data["algo"]), "STORED_BEFORE", {})
         return cls(
             algo=data["algo"],
             env=EnvConfig.from_dict(dict(data["env"])),

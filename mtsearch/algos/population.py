@@ -387,7 +387,7 @@ class PopulationAlgorithm:
         """Runs train together when the env shapes and every algorithm setting agree."""
         cfg = self.config(spec)
         env = spec.env
-        shape = (env.n_agents, env.n_targets, env.max_steps, env.n_actions)
+        shape = (env.n_agents, env.n_targets, env.max_steps, env.n_actions, env.n_obstacles)
         settings = json.dumps(cfg.to_dict(), sort_keys=True)
         game = getattr(cfg, "game", "search")
         return (self.name, shape if game == "search" else game, settings)

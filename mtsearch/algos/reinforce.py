@@ -297,7 +297,7 @@ class ReinforceTrainer(PopulationTrainer):
         self.n, self.t_max, self.n_act = e0.n_agents, e0.max_steps, e0.n_actions
         self.stack = PolicyStack.init(
             self.seeds,
-            input_dim(observation_dim(self.n), self.n, self.n_act),
+            input_dim(observation_dim(self.n, e0.n_obstacles), self.n, self.n_act),
             c0.hidden,
             self.n_act,
             self.device,
@@ -456,6 +456,7 @@ class Reinforce(PopulationAlgorithm):
             env.n_targets,
             env.max_steps,
             env.n_actions,
+            env.n_obstacles,  # the observation's length (SPEC §7 sensor) and one batched env
             cfg.episodes,
             cfg.hidden,
             cfg.checkpoints,

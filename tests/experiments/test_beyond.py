@@ -25,7 +25,6 @@ from mtsearch.experiments.beyond import (
     STATIC,
     WALK,
 )
-from mtsearch.experiments.executor import ExecutorError
 from mtsearch.experiments.grids import PAPER, QUICK, find_cell, section_cells
 from mtsearch.experiments.report import build_report
 from mtsearch.runs import RunStore
@@ -211,16 +210,11 @@ def test_section_says_plainly_when_the_study_has_not_run(tmp_path):
 
 # --- the quick budget, end to end ---------------------------------------------------------
 
-# REINFORCE's trainer sizes its policy for the observation without SPEC §7's obstacle sensor
-# (mtsearch/algos/reinforce.py: observation_dim(n_agents) without N_O), so its obstacle runs
-# fail; the other algorithms train every cell.
-NOT_REINFORCE = sorted({r.algo for r in beyond.ROWS} - {"reinforce-ap"})
-
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     root = tmp_path_factory.mktemp("beyond_quick")
-    return beyond.run_beyond("quick", root, workers=1, algos=NOT_REINFORCE)
+    return beyond.run_beyond("quick", root, workers=1)
 
 
 @pytest.mark.slow
@@ -232,9 +226,8 @@ def test_quick_budget_writes_every_cell_its_figures_and_findings(quick):
         "seeds": 2,
     }
     got = {(c["where"]["condition"], c["where"]["row"]) for c in data["cells"]}
-    trained = {r.name for r in beyond.ROWS if r.algo != "reinforce-ap"}
-    assert got == {(c, r) for c in CONDITION_NAMES for r in trained}
-    assert len(data["not_run"]) == len(CONDITION_NAMES) * 2
+    assert got == {(c, r.name) for c in CONDITION_NAMES for r in beyond.ROWS}
+    assert not data["not_run"]
     for c in data["cells"]:
         assert set(c) >= {"paper", "final", "train"} and len(c["seeds"]) == 2
         if c["where"]["condition"] in OBSTACLES:
@@ -246,11 +239,4 @@ def test_quick_budget_writes_every_cell_its_figures_and_findings(quick):
         assert (quick.out_dir / rel).stat().st_size > 1000
     text = quick.markdown()
     assert "Not the paper's budget" in text and "The static ceiling (sweep-cover)" in text
-    assert f"{len(CONDITION_NAMES) * 2} of 56 cells not trained yet" in text
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(raises=ExecutorError, strict=True, reason="REINFORCE without N_O's sensor")
-def test_quick_budget_trains_reinforce_among_obstacles(quick):
-    res = beyond.run_beyond("quick", quick.results_dir, workers=1, figures=False)
-    assert not res.data["not_run"] and len(res.data["cells"]) == 56
+    assert "not trained yet" not in text

@@ -9,7 +9,6 @@ import nbformat
 import pytest
 
 from mtsearch.checkout import REPO_ROOT
-from mtsearch.experiments import beyond
 from mtsearch.experiments.grids import BEYOND, MODEL_NOTEBOOKS, NOTEBOOKS
 from mtsearch.experiments.reproduce import execute_notebook
 from tests.notebook_checks import stray_outputs
@@ -42,9 +41,6 @@ def results_dir(tmp_path_factory):
 @pytest.mark.parametrize("section", list(NOTEBOOKS))
 def test_notebook_runs_under_papermill(section, results_dir):
     params = {"profile": "quick", "results_dir": str(results_dir), "seeds": None, "workers": 1}
-    if section == BEYOND:
-        # REINFORCE's obstacle runs fail (test_beyond.py, NOT_REINFORCE): the others train.
-        params["algos"] = sorted({r.algo for r in beyond.ROWS} - {"reinforce-ap"})
     out = execute_notebook(section, results_dir, params)
     nb = nbformat.read(out, as_version=4)
     assert nb.metadata["papermill"]["parameters"]["profile"] == "quick"
