@@ -5,10 +5,9 @@ Recording the cell step by step leaves ~20 tiny autograd nodes per step, so the 
 all T steps without a graph and the backward is the hand-written BPTT. The op starts from the
 cell's input a = relu(fc1(x)) and does the input projection gi = a·W_ih + b_ih itself, a chunk
 of steps at a time: the [K, T, R, 3H] projections and their gradients then never exist whole,
-and the working set stays in cache. The target network's K parameter sets may ride along in
-the same recurrence (one op per step for 2K sets instead of two); they get no gradient.
-The backward's per-step pass over the gates is one numba call on CPU and the same arithmetic
-in torch ops on other devices.
+and the working set stays in cache. The backward's per-step pass over the gates is one numba
+call on CPU and the same arithmetic in torch ops on other devices. (The Q-learners' own
+whole-episode op, with their target networks riding along, is mtsearch.algos.marl.recurrence.)
 """
 
 from __future__ import annotations
@@ -39,23 +38,23 @@ def _chunks(t_len: int, rows: int) -> list[tuple[int, int]]:
     return [(t0, min(t0 + c, t_len)) for t0 in range(0, t_len, c)]
 
 
-def _stacked(sets: list[Weights]) -> tuple[torch.Tensor, ...]:
+def _split(weights: Weights) -> tuple[torch.Tensor, ...]:
     """W_ih, b_ih with b_hh's r|z part folded in (both add before the sigmoid), W_hh's r|z
-    and n columns, and b_hh's n part (it sits inside r·(…)), each for all sets stacked."""
-    w_ih, b_ih, w_hh, b_hh = (torch.cat(v) for v in zip(*sets, strict=True))
+    and n columns, and b_hh's n part (it sits inside r·(…))."""
+    w_ih, b_ih, w_hh, b_hh = weights
     hd = w_hh.shape[1]
     b_in = torch.cat([b_ih[..., : 2 * hd] + b_hh[..., : 2 * hd], b_ih[..., 2 * hd :]], -1)
     w_rz, w_n = w_hh[..., : 2 * hd].contiguous(), w_hh[..., 2 * hd :].contiguous()
     return w_ih, b_in, w_rz, w_n, b_hh[..., 2 * hd :]
 
 
-def _forward(inputs: list[torch.Tensor], sets: list[Weights], save: bool) -> tuple:
-    """hidden [K', T, R, H] of the K' stacked sets; with `save` also r|z, n and h·W_hn + b_hn
-    of every step (step-major, so a step's slice is one block whatever K' is)."""
-    w_ih, b_in, w_rz, w_n, b_hn = _stacked(sets)
+def _forward(a: torch.Tensor, weights: Weights, save: bool) -> tuple:
+    """hidden [K, T, R, H]; with `save` also r|z, n and h·W_hn + b_hn of every step
+    (step-major, so a step's slice is one block)."""
+    w_ih, b_in, w_rz, w_n, b_hn = _split(weights)
     k, hd = w_ih.shape[0], w_n.shape[1]
-    _, t_len, rows, _ = inputs[0].shape
-    hidden = inputs[0].new_empty(k, t_len, rows, hd)
+    _, t_len, rows, _ = a.shape
+    hidden = a.new_empty(k, t_len, rows, hd)
     slots = t_len if save else 1
     rz = hidden.new_empty(slots, k, rows, 2 * hd)
     n = hidden.new_empty(slots, k, rows, hd)
@@ -63,13 +62,8 @@ def _forward(inputs: list[torch.Tensor], sets: list[Weights], save: bool) -> tup
     h = hidden.new_zeros(k, rows, hd)
     chunk = _Chunk(hidden, k, rows, 3 * hd)
     for t0, t1 in _chunks(t_len, rows):
-        gi, start = chunk(t1 - t0), 0
-        for a in inputs:  # each input's runs project into their own contiguous slice
-            stop = start + a.shape[0]
-            torch.baddbmm(
-                b_in[start:stop], _flat(a[:, t0:t1]), w_ih[start:stop], out=_flat(gi[start:stop])
-            )
-            start = stop
+        gi = chunk(t1 - t0)
+        torch.baddbmm(b_in, _flat(a[:, t0:t1]), w_ih, out=_flat(gi))
         for t in range(t0, t1):
             s, gi_t = (t if save else 0), gi[:, t - t0]
             torch.baddbmm(gi_t[..., : 2 * hd], h, w_rz, out=rz[s]).sigmoid_()
@@ -145,29 +139,19 @@ def _grads_torch(t, c, d_hidden, carry, rz, n, ghn, hidden, dgi, dgh, dh_z):
 
 class GRUSequence(torch.autograd.Function):
     """a [K, T, R, H_in] (the cell's input of every step), W_ih [K, H_in, 3H], b_ih [K, 1, 3H],
-    W_hh [K, H, 3H], b_hh [K, 1, 3H], h_0 = 0 → hidden states [K, T, R, H]; with `target` (the
-    same four for a second, gradient-free group of sets and its own input) also theirs."""
+    W_hh [K, H, 3H], b_hh [K, 1, 3H], h_0 = 0 → hidden states [K, T, R, H]."""
 
     @staticmethod
-    def forward(ctx, a, w_ih, b_ih, w_hh, b_hh, fused, target):
+    def forward(ctx, a, w_ih, b_ih, w_hh, b_hh, fused):
         a = a.contiguous()
-        sets, inputs = [(w_ih, b_ih, w_hh, b_hh)], [a]
-        if target is not None:
-            sets.append(target[1:])
-            inputs.append(target[0].contiguous())
-        hidden, rz, n, ghn = _forward(inputs, sets, save=True)
-        k = a.shape[0]
+        hidden, rz, n, ghn = _forward(a, (w_ih, b_ih, w_hh, b_hh), save=True)
         ctx.fused = fused
         ctx.save_for_backward(a, w_ih, w_hh, hidden, rz, n, ghn)
-        if target is None:
-            return hidden, None
-        hidden_target = hidden[k:]
-        ctx.mark_non_differentiable(hidden_target)
-        return hidden[:k], hidden_target
+        return hidden
 
     @staticmethod
     @once_differentiable
-    def backward(ctx, d_hidden, _):
+    def backward(ctx, d_hidden):
         a, w_ih, w_hh, hidden, rz, n, ghn = ctx.saved_tensors
         k, t_len, rows, hd = d_hidden.shape
         chunk, chunk_h = _Chunk(a, k, rows, 3 * hd), _Chunk(a, k, rows, 3 * hd)
@@ -193,30 +177,17 @@ class GRUSequence(torch.autograd.Function):
             d_bh += dgh_c.sum(1, keepdim=True)
             d_wih.baddbmm_(_flat(a[:, t0:t1]).transpose(1, 2), dgi_c)  # dW_ih = Σ aᵀ·dgi
             da[:, t0:t1] = torch.bmm(dgi_c, w_ih_t).view(k, t1 - t0, rows, -1)
-        return da, d_wih, d_bi, d_whh, d_bh, None, None
+        return da, d_wih, d_bi, d_whh, d_bh, None
 
 
-def gru_sequence(
-    a: torch.Tensor,
-    weights: Weights,
-    target: tuple[torch.Tensor, Weights] | None = None,
-    fused: bool | None = None,
-) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """Hidden states of every step for `a` with weights (W_ih, b_ih, W_hh, b_hh), and, with
-    `target` = (a_target, weights_target), those of the target sets (never differentiated).
-    `fused` (default: on CPU) picks the numba backward kernel.
+def gru_sequence(a: torch.Tensor, weights: Weights, fused: bool | None = None) -> torch.Tensor:
+    """Hidden states of every step for `a` with weights (W_ih, b_ih, W_hh, b_hh). `fused`
+    (default: on CPU) picks the numba backward kernel.
 
     Nothing is saved for a backward when no input needs a gradient.
     """
     fused = a.device.type == "cpu" if fused is None else fused
-    target_in = None if target is None else (target[0].detach(), *(w.detach() for w in target[1]))
     if torch.is_grad_enabled() and any(v.requires_grad for v in (a, *weights)):
-        return GRUSequence.apply(a, *weights, fused, target_in)
-    inputs, sets = [a], [weights]
-    if target_in is not None:
-        inputs.append(target_in[0])
-        sets.append(target_in[1:])
+        return GRUSequence.apply(a, *weights, fused)
     with torch.no_grad():
-        hidden = _forward(inputs, sets, save=False)[0]
-    k = a.shape[0]
-    return (hidden, None) if target is None else (hidden[:k], hidden[k:])
+        return _forward(a, weights, save=False)[0]

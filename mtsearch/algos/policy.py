@@ -172,7 +172,7 @@ class PolicyStack:
         k, t, r, i = xs.shape
         a = torch.relu(torch.baddbmm(p["b_fc"], xs.reshape(k, t * r, i), p["w_fc"]))
         weights = (p["w_ih"], p["b_ih"], p["w_hh"], p["b_hh"])
-        hs, _ = gru_sequence(a.reshape(k, t, r, -1), weights)
+        hs = gru_sequence(a.reshape(k, t, r, -1), weights)
         return self.logits(hs.reshape(k, t * r, -1)).reshape(k, t, r, -1)
 
     def rollout_probs(

@@ -32,7 +32,7 @@ def _stepwise(a, w_ih, b_ih, w_hh, b_hh):
 def test_backward_passes_gradcheck_in_float64(fused, monkeypatch):
     monkeypatch.setattr(gru, "_CHUNK_ROWS", 6)  # chunks of 2 steps and a last one of 1
     args = _inputs(2, 5, 3, 4, torch.float64)
-    assert torch.autograd.gradcheck(lambda *a: GRUSequence.apply(*a, fused, None)[0], args)
+    assert torch.autograd.gradcheck(lambda *a: GRUSequence.apply(*a, fused), args)
 
 
 @pytest.mark.parametrize("fused", [True, False])
@@ -41,7 +41,7 @@ def test_matches_autograd_of_the_step_cell_on_a_realistic_shape(fused):
     d_out = torch.randn(2, 401, 96, 64, generator=torch.Generator().manual_seed(1))
     ref = _stepwise(*args)
     ref_grads = torch.autograd.grad(ref, args, d_out)
-    out, _ = gru_sequence(args[0], args[1:], fused=fused)
+    out = gru_sequence(args[0], args[1:], fused=fused)
     grads = torch.autograd.grad(out, args, d_out)
     torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
     names = ("a", "w_ih", "b_ih", "w_hh", "b_hh")
@@ -50,29 +50,13 @@ def test_matches_autograd_of_the_step_cell_on_a_realistic_shape(fused):
         torch.testing.assert_close(g / scale, r / scale, rtol=0, atol=2e-5, msg=name)
 
 
-def test_target_sets_ride_along_without_changing_the_online_sets():
-    args = _inputs(3, 40, 7, 8, torch.float32, seed=2)
-    target = [v.detach() * 1.5 for v in _inputs(3, 40, 7, 8, torch.float32, seed=4)]
-    d_out = torch.randn(3, 40, 7, 8, generator=torch.Generator().manual_seed(3))
-    alone, _ = gru_sequence(args[0], args[1:])
-    both, hidden_target = gru_sequence(args[0], args[1:], (target[0], target[1:]))
-    # The stacked matmuls may pick other kernels than the online sets alone: float rounding.
-    torch.testing.assert_close(both, alone, rtol=1e-5, atol=1e-6)
-    torch.testing.assert_close(hidden_target, _stepwise(*target), rtol=1e-5, atol=1e-6)
-    assert not hidden_target.requires_grad
-    g_alone = torch.autograd.grad(alone, args, d_out)
-    g_both = torch.autograd.grad(both, args, d_out)
-    for g, r in zip(g_both, g_alone, strict=True):
-        torch.testing.assert_close(g, r, rtol=1e-5, atol=1e-6)
-
-
 def test_numba_and_torch_backward_agree_and_no_grad_forward_matches():
     args = _inputs(3, 40, 7, 8, torch.float32, seed=2)
     d_out = torch.randn(3, 40, 7, 8, generator=torch.Generator().manual_seed(3))
-    fused = torch.autograd.grad(gru_sequence(args[0], args[1:], fused=True)[0], args, d_out)
-    plain = torch.autograd.grad(gru_sequence(args[0], args[1:], fused=False)[0], args, d_out)
+    fused = torch.autograd.grad(gru_sequence(args[0], args[1:], fused=True), args, d_out)
+    plain = torch.autograd.grad(gru_sequence(args[0], args[1:], fused=False), args, d_out)
     for g, p in zip(fused, plain, strict=True):
         torch.testing.assert_close(g, p, rtol=1e-5, atol=1e-6)
     with torch.no_grad():
-        forward_only, _ = gru_sequence(args[0], args[1:])
+        forward_only = gru_sequence(args[0], args[1:])
     torch.testing.assert_close(forward_only, _stepwise(*args).detach(), rtol=1e-5, atol=1e-6)

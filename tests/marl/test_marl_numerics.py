@@ -13,7 +13,7 @@ import torch
 
 from mtsearch.algos.marl import agent as agent_module
 from mtsearch.algos.marl.agent import RNNAgent
-from mtsearch.algos.marl.recurrence import live_rows
+from mtsearch.algos.marl.recurrence import LiveGRU, gru_episodes, live_rows
 from mtsearch.bench.floor import ALGOS, filled_buffer
 from mtsearch.bench.floor import _learner as bench_learner
 
@@ -104,3 +104,39 @@ def test_ended_rows_leave_the_recurrence_without_changing_real_rows():
     trimmed, padded = lr.agent_out(batch), lr.agent_out(full)
     mask = batch.mask[..., None]
     torch.testing.assert_close(trimmed.chosen * mask, padded.chosen * mask, rtol=1e-5, atol=1e-6)
+
+
+def _gru_args(k, t, rows, hd, dtype, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    shapes = ((k, t, rows, hd), (k, hd, 3 * hd), (k, 1, 3 * hd), (k, hd, 3 * hd), (k, 1, 3 * hd))
+    scale = (1.0,) + (hd**-0.5,) * 4
+    return [
+        (torch.randn(s, generator=g, dtype=dtype) * c).requires_grad_()
+        for s, c in zip(shapes, scale, strict=True)
+    ]
+
+
+def test_live_gru_torch_path_passes_gradcheck_with_ended_rows(monkeypatch):
+    """The torch ops (other devices) in float64, rows ending at different steps, chunks of 2."""
+    from mtsearch.algos import gru
+
+    monkeypatch.setattr(gru, "_CHUNK_ROWS", 12)
+    args = _gru_args(2, 5, 6, 3, torch.float64)
+    live = np.array([6, 6, 4, 4, 2])
+    apply = lambda *a: LiveGRU.apply(*a, live, None, False)[0]  # noqa: E731
+    assert torch.autograd.gradcheck(apply, args)
+
+
+def test_live_gru_numba_kernels_equal_the_torch_path():
+    args = _gru_args(3, 40, 12, 8, torch.float32, seed=2)
+    target = [v.detach() * 1.5 for v in _gru_args(3, 40, 12, 8, torch.float32, seed=4)]
+    live = np.repeat([12, 9, 6, 3], 10)
+    d_out = torch.randn(3, 40, 12, 8, generator=torch.Generator().manual_seed(3))
+    outs = {}
+    for fused in (True, False):
+        hidden, hidden_t = gru_episodes(args[0], args[1:], live, (target[0], target[1:]), fused)
+        outs[fused] = (hidden, hidden_t, torch.autograd.grad(hidden, args, d_out))
+    for got, want in zip(outs[True][:2], outs[False][:2], strict=True):
+        torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
+    for got, want in zip(outs[True][2], outs[False][2], strict=True):
+        torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)

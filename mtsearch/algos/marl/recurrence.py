@@ -77,9 +77,11 @@ def _cell_torch(t, c, s, rows, gi, gh, b_hn, hidden, rz, n, ghn):
     hidden[:, t, :rows] = torch.lerp(n[s, :, :rows], h_prev, z)
 
 
-def _forward(inputs: list[torch.Tensor], sets: list[Weights], live: np.ndarray, save: bool):
+def _forward(
+    inputs: list[torch.Tensor], sets: list[Weights], live: np.ndarray, save: bool, fused: bool
+):
     """hidden [S, T, R, H] of the S stacked sets (0 on ended rows); with `save` also r|z, n and
-    h·W_hn + b_hn of every step, step-major."""
+    h·W_hn + b_hn of every step, step-major. `fused`: the numba gate kernel (CPU, float32)."""
     w_ih, b_in, w_hh, b_hn = _stacked(sets)
     k, hd = w_ih.shape[0], w_hh.shape[1]
     _, t_len, rows, _ = inputs[0].shape
@@ -90,8 +92,7 @@ def _forward(inputs: list[torch.Tensor], sets: list[Weights], live: np.ndarray, 
     ghn = hidden.new_empty(slots, k, rows, hd)
     gh_flat = hidden.new_zeros(k * rows * 3 * hd)
     chunk = _Chunk(hidden, k, rows, 3 * hd)
-    cpu = hidden.device.type == "cpu"
-    arrays = tuple(v.numpy() for v in (b_hn, hidden, rz, n, ghn)) if cpu else None
+    arrays = tuple(v.numpy() for v in (b_hn, hidden, rz, n, ghn)) if fused else None
     for t0, t1 in _chunks(t_len, rows):
         gi, start = chunk(t1 - t0), 0
         for a in inputs:  # each input's sets project into their own contiguous slice
@@ -100,13 +101,13 @@ def _forward(inputs: list[torch.Tensor], sets: list[Weights], live: np.ndarray, 
                 b_in[start:stop], _flat(a[:, t0:t1]), w_ih[start:stop], out=_flat(gi[start:stop])
             )
             start = stop
-        gi_np = gi.numpy() if cpu else gi
+        gi_np = gi.numpy() if fused else gi
         for t in range(t0, t1):
             r = int(live[t])
             gh = gh_flat[: k * r * 3 * hd].view(k, r, 3 * hd)
             if t > 0:
                 torch.bmm(hidden[:, t - 1, :r], w_hh, out=gh)
-            if cpu:
+            if fused:
                 _cell_numba(t, t - t0, t if save else 0, r, gi_np, gh.numpy(), *arrays)
             else:
                 _cell_torch(t, t - t0, t if save else 0, r, gi, gh, b_hn, hidden, rz, n, ghn)
@@ -166,18 +167,18 @@ def _grads_torch(t, c, rows, rows_next, d_hidden, carry, dh_z, rz, n, ghn, hidde
 class LiveGRU(torch.autograd.Function):
     """a [K, T, R, H_in], W_ih [K, H_in, 3H], b_ih [K, 1, 3H], W_hh [K, H, 3H], b_hh [K, 1, 3H],
     h_0 = 0, live [T] → hidden states [K, T, R, H]; with `target` (a second, gradient-free
-    group: its input and four weights) also theirs."""
+    group: its input and four weights) also theirs. `fused`: the numba kernels."""
 
     @staticmethod
-    def forward(ctx, a, w_ih, b_ih, w_hh, b_hh, live, target):
+    def forward(ctx, a, w_ih, b_ih, w_hh, b_hh, live, target, fused):
         a = a.contiguous()
         sets, inputs = [(w_ih, b_ih, w_hh, b_hh)], [a]
         if target is not None:
             sets.append(target[1:])
             inputs.append(target[0].contiguous())
-        hidden, rz, n, ghn = _forward(inputs, sets, live, save=True)
+        hidden, rz, n, ghn = _forward(inputs, sets, live, save=True, fused=fused)
         k = a.shape[0]
-        ctx.live = live
+        ctx.live, ctx.fused = live, fused
         ctx.save_for_backward(a, w_ih, w_hh, hidden, rz, n, ghn)
         if target is None:
             return hidden, None
@@ -197,17 +198,16 @@ class LiveGRU(torch.autograd.Function):
         d_bi, d_bh = a.new_zeros(k, 1, 3 * hd), a.new_zeros(k, 1, 3 * hd)
         carry_flat, dh_z = a.new_zeros(k * rows * hd), a.new_zeros(k, rows, hd)
         w_hh_t, w_ih_t = w_hh.transpose(1, 2).contiguous(), w_ih.transpose(1, 2).contiguous()
-        cpu = a.device.type == "cpu"
         d_hidden = d_hidden.contiguous()
         saved = (dh_z, rz, n, ghn, hidden)  # the kernel's arguments after the carry
         rows_next = 0
         for t0, t1 in reversed(_chunks(t_len, rows)):
             dgi, dgh = chunk(t1 - t0), chunk_h(t1 - t0)
-            views = tuple(v.numpy() for v in (d_hidden, *saved, dgi, dgh)) if cpu else None
+            views = tuple(v.numpy() for v in (d_hidden, *saved, dgi, dgh)) if ctx.fused else None
             for t in range(t1 - 1, t0 - 1, -1):
                 r = int(live[t])
                 carry = carry_flat[: k * rows_next * hd]
-                if cpu:
+                if ctx.fused:
                     up = carry.numpy().reshape(-1, hd)
                     _grads_numba(t, t - t0, r, rows_next, views[0], up, *views[1:])
                 else:
@@ -225,7 +225,7 @@ class LiveGRU(torch.autograd.Function):
             d_bh += dgh_c.sum(1, keepdim=True)
             d_wih.baddbmm_(_flat(a[:, t0:t1]).transpose(1, 2), dgi_c)  # dW_ih = Σ aᵀ·dgi
             da[:, t0:t1] = torch.bmm(dgi_c, w_ih_t).view(k, t1 - t0, rows, -1)
-        return da, d_wih, d_bi, d_whh, d_bh, None, None
+        return da, d_wih, d_bi, d_whh, d_bh, None, None, None
 
 
 def gru_episodes(
@@ -233,18 +233,21 @@ def gru_episodes(
     weights: Weights,
     live: np.ndarray,
     target: tuple[torch.Tensor, Weights] | None = None,
+    fused: bool | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor | None]:
     """Hidden states of every step for `a` with weights (W_ih, b_ih, W_hh, b_hh) on the rows
     `live` keeps, and with `target` = (a_target, weights_target) those of the target sets
-    (never differentiated). Nothing is saved for a backward when no input needs a gradient."""
+    (never differentiated). `fused` (default: on CPU) picks the numba kernels. Nothing is
+    saved for a backward when no input needs a gradient."""
+    fused = a.device.type == "cpu" if fused is None else fused
     target_in = None if target is None else (target[0].detach(), *(w.detach() for w in target[1]))
     if torch.is_grad_enabled() and any(v.requires_grad for v in (a, *weights)):
-        return LiveGRU.apply(a, *weights, live, target_in)
+        return LiveGRU.apply(a, *weights, live, target_in, fused)
     inputs, sets = [a], [weights]
     if target_in is not None:
         inputs.append(target_in[0])
         sets.append(target_in[1:])
     with torch.no_grad():
-        hidden = _forward(inputs, sets, live, save=False)[0]
+        hidden = _forward(inputs, sets, live, save=False, fused=fused)[0]
     k = a.shape[0]
     return (hidden, None) if target is None else (hidden[:k], hidden[k:])
