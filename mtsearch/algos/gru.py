@@ -137,6 +137,22 @@ def _grads_torch(t, c, d_hidden, carry, rz, n, ghn, hidden, dgi, dgh, dh_z):
     torch.mul(dh, z, out=dh_z)
 
 
+def chunk_grads(t0, t1, a, hidden, dgi, dgh, w_ih_t, grads) -> None:
+    """Add the chunk of steps t0..t1 − 1 (dgi, dgh [K, steps, R, 3H]) to the weight and bias
+    gradients and write its da, all as matmuls over the chunk's rows; grads = (da, dW_ih, db_ih,
+    dW_hh, db_hh), updated in place."""
+    da, d_wih, d_bi, d_whh, d_bh = grads
+    k, _, rows, _ = dgi.shape
+    lo = max(t0, 1)  # dW_hh = Σ_t h_{t−1}ᵀ·dgh_t, and h_{−1} = 0
+    h_prev = _flat(hidden[:k, lo - 1 : t1 - 1]).transpose(1, 2)
+    d_whh.baddbmm_(h_prev, _flat(dgh[:, lo - t0 :]))
+    dgi_c, dgh_c = _flat(dgi), _flat(dgh)
+    d_bi += dgi_c.sum(1, keepdim=True)
+    d_bh += dgh_c.sum(1, keepdim=True)
+    d_wih.baddbmm_(_flat(a[:, t0:t1]).transpose(1, 2), dgi_c)  # dW_ih = Σ aᵀ·dgi
+    da[:, t0:t1] = torch.bmm(dgi_c, w_ih_t).view(k, t1 - t0, rows, -1)
+
+
 class GRUSequence(torch.autograd.Function):
     """a [K, T, R, H_in] (the cell's input of every step), W_ih [K, H_in, 3H], b_ih [K, 1, 3H],
     W_hh [K, H, 3H], b_hh [K, 1, 3H], h_0 = 0 → hidden states [K, T, R, H]."""
@@ -169,14 +185,7 @@ class GRUSequence(torch.autograd.Function):
             for t in range(t1 - 1, t0 - 1, -1):
                 grads(t, t - t0, *arrays)
                 torch.baddbmm(dh_z, dgh[:, t - t0], w_hh_t, out=carry)
-            lo = max(t0, 1)  # dW_hh = Σ_t h_{t−1}ᵀ·dgh_t, and h_{−1} = 0
-            h_prev = _flat(hidden[:k, lo - 1 : t1 - 1]).transpose(1, 2)
-            d_whh.baddbmm_(h_prev, _flat(dgh[:, lo - t0 :]))
-            dgi_c, dgh_c = _flat(dgi), _flat(dgh)
-            d_bi += dgi_c.sum(1, keepdim=True)
-            d_bh += dgh_c.sum(1, keepdim=True)
-            d_wih.baddbmm_(_flat(a[:, t0:t1]).transpose(1, 2), dgi_c)  # dW_ih = Σ aᵀ·dgi
-            da[:, t0:t1] = torch.bmm(dgi_c, w_ih_t).view(k, t1 - t0, rows, -1)
+            chunk_grads(t0, t1, a, hidden, dgi, dgh, w_ih_t, (da, d_wih, d_bi, d_whh, d_bh))
         return da, d_wih, d_bi, d_whh, d_bh, None
 
 

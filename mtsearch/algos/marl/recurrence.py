@@ -20,7 +20,7 @@ import torch
 from numba import njit
 from torch.autograd.function import once_differentiable
 
-from mtsearch.algos.gru import Weights, _Chunk, _chunks, _flat
+from mtsearch.algos.gru import Weights, _Chunk, _chunks, _flat, chunk_grads
 from mtsearch.algos.vecmath import sigmoid, tanh
 
 
@@ -217,14 +217,7 @@ class LiveGRU(torch.autograd.Function):
                     out = carry_flat[: k * r * hd].view(k, r, hd)
                     torch.bmm(dgh[:, t - t0, :r], w_hh_t, out=out)
                 rows_next = r
-            lo = max(t0, 1)  # dW_hh = Σ_t h_{t−1}ᵀ·dgh_t, and h_{−1} = 0
-            h_prev = _flat(hidden[:k, lo - 1 : t1 - 1]).transpose(1, 2)
-            d_whh.baddbmm_(h_prev, _flat(dgh[:, lo - t0 :]))
-            dgi_c, dgh_c = _flat(dgi), _flat(dgh)
-            d_bi += dgi_c.sum(1, keepdim=True)
-            d_bh += dgh_c.sum(1, keepdim=True)
-            d_wih.baddbmm_(_flat(a[:, t0:t1]).transpose(1, 2), dgi_c)  # dW_ih = Σ aᵀ·dgi
-            da[:, t0:t1] = torch.bmm(dgi_c, w_ih_t).view(k, t1 - t0, rows, -1)
+            chunk_grads(t0, t1, a, hidden, dgi, dgh, w_ih_t, (da, d_wih, d_bi, d_whh, d_bh))
         return da, d_wih, d_bi, d_whh, d_bh, None, None, None
 
 
