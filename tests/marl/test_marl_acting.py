@@ -1,5 +1,5 @@
-"""The rollouts' acting kernel (acting.act_step) against RNNAgent.step, its ε-greedy choice, and
-Controller.rollout's episode arrays against a hand-stepped env."""
+"""The rollouts' acting kernel (acting.act_step) against the agent's step in torch ops, its
+ε-greedy choice, and Controller.rollout's episode arrays against a hand-stepped env."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import pytest
 import torch
 from scipy import stats
 
+from mtsearch.algos.gru import gru_cell
 from mtsearch.algos.marl.acting import act_step, acting_weights, exploration
-from mtsearch.algos.marl.agent import RNNAgent
+from mtsearch.algos.marl.agent import RNNAgent, linear
 from mtsearch.algos.marl.config import QMixConfig
 from mtsearch.algos.marl.controller import Controller
 from mtsearch.algos.marl.learner import QLearner
@@ -19,6 +20,15 @@ from mtsearch.config import EnvConfig
 from mtsearch.env import BatchedSearchEnv
 
 K, E, N, A, D, H = 3, 2, 3, 3, 12, 64
+
+
+def torch_step(p, x, h, head_w=None):
+    """The agent's step as torch ops: x [K, R, in], h [K, R, H] → q [K, R, A], new h."""
+    gi = linear(p, "rnn_in", torch.relu(linear(p, "fc1", x)))
+    h = gru_cell(gi, h, p["rnn_h.w"], p["rnn_h.b"])
+    if head_w is None:
+        return linear(p, "fc2", h), h
+    return torch.einsum("...rah,...rh->...ra", head_w, h), h
 
 
 def _greedy_args(k, e, n):
@@ -55,7 +65,7 @@ def test_kernel_q_values_and_greedy_actions_equal_the_torch_step(noise_dim):
     for t in range(t_len):
         x = ctrl.inputs(torch.from_numpy(obs[t]), torch.from_numpy(last[t]))
         with torch.no_grad():
-            q_ref, h_ref = agent.step(p, x.reshape(K, E * N, -1), h_ref, head_w)
+            q_ref, h_ref = torch_step(p, x.reshape(K, E * N, -1), h_ref, head_w)
         act_step(obs[t], last[t], h, *weights, *_greedy_args(K, E, N), q, actions)
         np.testing.assert_allclose(q, q_ref.numpy(), rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(h, h_ref.numpy(), rtol=1e-5, atol=1e-6)
@@ -160,14 +170,14 @@ def test_rollout_episode_arrays_match_a_hand_stepped_env():
     assert (lengths[:, 0] == t_max).all() and (lengths[:, 1] < t_max).all()
     assert ep["terminated"][:, 1].sum() == 2 and ep["terminated"][:, 0].sum() == 0
     # Run 0 plays greedily: its actions are the torch step's argmax on the recorded inputs.
-    agent, ctrl = lr.agent, lr.controller
+    ctrl = lr.controller
     p = {n: v.detach()[:1] for n, v in lr.params.items()}
     h = torch.zeros(1, E * N, H)
     for t in range(int(lengths[0].max())):
         last = ep["actions"][:1, :, t - 1] if t else np.full((1, E, N), -1)
         x = ctrl.inputs(torch.from_numpy(ep["obs"][:1, :, t]), torch.from_numpy(last))
         with torch.no_grad():
-            q, h = agent.step(p, x.reshape(1, E * N, -1), h)
+            q, h = torch_step(p, x.reshape(1, E * N, -1), h)
         q = q.numpy().reshape(E, N, A)
         top2 = np.sort(q, -1)[..., -2:]
         clear = (top2[..., 1] - top2[..., 0] > 1e-5) & (ep["mask"][0, :, t] > 0)[:, None]
@@ -206,7 +216,7 @@ def test_greedy_policy_acts_with_the_kernel_as_the_torch_step(runs):
         acts = policy.act(obs, np.ones(len(runs), bool))
         x = lr.controller.inputs(torch.as_tensor(obs, dtype=torch.float32), last)
         with torch.no_grad():
-            q, h = lr.agent.step(p, x, h)
+            q, h = torch_step(p, x, h)
         top2 = np.sort(q.numpy(), -1)[..., -2:]
         clear = top2[..., 1] - top2[..., 0] > 1e-5
         np.testing.assert_array_equal(acts[clear], q.numpy().argmax(-1)[clear])

@@ -12,7 +12,6 @@ import math
 import numpy as np
 import torch
 
-from mtsearch.algos.gru import gru_cell
 from mtsearch.algos.marl.recurrence import gru_episodes
 
 Params = dict[str, torch.Tensor]
@@ -78,11 +77,6 @@ def linear(p: Params, name: str, x: torch.Tensor) -> torch.Tensor:
     return y if x.dim() == 3 else y.reshape(*shape[:-1], w.shape[-1])
 
 
-def agent_cell(p: Params, gi: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-    """The agent's GRU step from the input projection gi = x·W_ih + b_ih."""
-    return gru_cell(gi, h, p["rnn_h.w"], p["rnn_h.b"])
-
-
 class RNNAgent:
     """Shared agent network; with noise_dim > 0 the output layer is MAVEN's hypernetwork head."""
 
@@ -115,19 +109,6 @@ class RNNAgent:
         """MAVEN: head_in [K, R, noise_dim + N] → per-row output weights [K, R, A, H]."""
         w = linear(p, "hyper", head_in)
         return w.reshape(*head_in.shape[:-1], self.n_actions, self.hidden_dim)
-
-    def _out(self, p: Params, h: torch.Tensor, head_w: torch.Tensor | None) -> torch.Tensor:
-        if head_w is None:
-            return linear(p, "fc2", h)
-        return torch.einsum("...rah,...rh->...ra", head_w, h)
-
-    def step(
-        self, p: Params, x: torch.Tensor, h: torch.Tensor, head_w: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """One step: x [K, R, in], h [K, R, H] → q [K, R, A], new h."""
-        gi = linear(p, "rnn_in", torch.relu(linear(p, "fc1", x)))
-        h = agent_cell(p, gi, h)
-        return self._out(p, h, head_w), h
 
     def sequence(
         self,
