@@ -21,22 +21,15 @@ import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
 from mtsearch.algos.marl.buffer import EpisodeBuffer
-from mtsearch.algos.marl.config import MavenConfig, QConfig, QMixConfig, QTranConfig
 from mtsearch.algos.marl.learner import QLearner
-from mtsearch.algos.marl.mixers import MavenMixer, NoMixer, QMixer, QTranBase, VDNMixer
+from mtsearch.algos.registry import get_algorithm
 from mtsearch.alloc import reuse_freed_memory
 from mtsearch.config import EnvConfig
 from mtsearch.env import BatchedSearchEnv, observation_dim, state_dim
 
 SEEDS, BATCH, T_MAX, EPISODES = 5, 32, 400, 10_000
 GEMM_N = 2048  # the rate's matmul: 2048 × 2048 × 2048
-ALGOS = {
-    "iql": (NoMixer, QConfig, 0),
-    "vdn": (VDNMixer, QConfig, 0),
-    "qmix": (QMixer, QMixConfig, 0),
-    "qtran": (QTranBase, QTranConfig, 0),
-    "maven": (MavenMixer, MavenConfig, 2),
-}
+ALGOS = ("iql", "vdn", "qmix", "qtran", "maven")  # the value-based baselines of Table 5
 GOAL_RATIO = 1.5
 
 aten = torch.ops.aten
@@ -100,13 +93,15 @@ def filled_buffer(lengths: np.ndarray, device="cpu") -> EpisodeBuffer:
     return buf
 
 
-def _learner(algo: str, device) -> QLearner:
-    mixer, cfg_cls, noise = ALGOS[algo]
+def _learner(name: str, device) -> QLearner:
+    """The registered algorithm's learner at its defaults, 5 seeds, the paper's config."""
+    algo = get_algorithm(name)
+    cfg = algo.config_cls(buffer_size=BATCH)
     env = EnvConfig()
     n = env.n_agents
     return QLearner(
-        mixer,
-        cfg_cls(buffer_size=BATCH),
+        algo.mixer_cls,
+        cfg,
         n,
         env.n_actions,
         observation_dim(n),
@@ -114,7 +109,7 @@ def _learner(algo: str, device) -> QLearner:
         list(range(SEEDS)),
         [env.gamma] * SEEDS,
         device,
-        noise,
+        cfg.noise_dim if algo.noise else 0,
     )
 
 
