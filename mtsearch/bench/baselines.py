@@ -24,34 +24,15 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mtsearch.algos.marl.buffer import EpisodeBuffer
 from mtsearch.algos.marl.config import QMixConfig, QTranConfig
 from mtsearch.algos.marl.learner import QLearner
 from mtsearch.algos.marl.mixers import QMixer, QTranBase
 from mtsearch.alloc import reuse_freed_memory
+from mtsearch.bench.floor import filled_buffer
 from mtsearch.config import EnvConfig
 from mtsearch.env import BatchedSearchEnv, observation_dim, state_dim
 
 T_MAX, BATCH, SEEDS, EPISODES, ALGOS = 400, 32, 5, 10_000, 5
-
-
-def _filled_buffer(k: int, n: int, m: int, device) -> EpisodeBuffer:
-    """A buffer of 32 full-length (time-limit) episodes of random values per run."""
-    d, s = observation_dim(n), state_dim(n, m)
-    buf = EpisodeBuffer(k, BATCH, T_MAX, n, d, s, device)
-    rng = np.random.default_rng(0)
-    buf.insert(
-        {
-            "obs": rng.uniform(-1, 1, (k, BATCH, T_MAX + 1, n, d)).astype(np.float32),
-            "state": rng.uniform(-1, 1, (k, BATCH, T_MAX + 1, s)).astype(np.float32),
-            "actions": rng.integers(0, 3, (k, BATCH, T_MAX, n)),
-            "reward": rng.normal(-3, 1, (k, BATCH, T_MAX)).astype(np.float32),
-            "terminated": np.zeros((k, BATCH, T_MAX), np.float32),
-            "mask": np.ones((k, BATCH, T_MAX), np.float32),
-            "noise": np.zeros((k, BATCH), np.int64),
-        }
-    )
-    return buf
 
 
 def _time_interleaved(fns: dict, budget_s: float, min_rounds: int = 3) -> dict:
@@ -174,7 +155,7 @@ def _measure(device: str, budget_s: float) -> dict:
     out["heap_reuse"] = _heap_reuse(device, budget_s)
     fns = {}
     for k, block in ((1, 1), (SEEDS, 1), (SEEDS, SEEDS)):
-        buf = _filled_buffer(k, n, m, device)
+        buf = filled_buffer(np.full((k, BATCH), T_MAX), device)
         lr = QLearner(QMixer, cfg, n, 3, d, s, list(range(k)), [0.95] * k, device, run_block=block)
         rngs = [np.random.default_rng(i) for i in range(k)]
 
@@ -182,7 +163,7 @@ def _measure(device: str, budget_s: float) -> dict:
             lr.train_step(buf.sample(rngs, BATCH), 1)
 
         fns[k, block] = step
-    b = _filled_buffer(1, n, m, device).sample([np.random.default_rng(0)], BATCH)
+    b = filled_buffer(np.full((1, BATCH), T_MAX), device).sample([np.random.default_rng(0)], BATCH)
     naive = NaiveQMixLearner(n, d, s, 3, device)
     args = (b.obs[0], b.state[0], b.actions[0], b.reward[0], b.terminated[0], b.mask[0])
     fns["naive"] = lambda: naive.train_step(*args)
@@ -261,7 +242,7 @@ def _step_server(conn, algo: str, on: bool, device: str) -> None:
         [0.95] * SEEDS,
         device,
     )
-    buf = _filled_buffer(SEEDS, n, m, device)
+    buf = filled_buffer(np.full((SEEDS, BATCH), T_MAX), device)
     rngs = [np.random.default_rng(i) for i in range(SEEDS)]
     while conn.recv():
         t0 = time.perf_counter()
